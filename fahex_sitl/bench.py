@@ -1,0 +1,56 @@
+"""Benchmarks behind ``fahex-sitl bench``: figures printed, never asserted on wall-clock time in tests."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+__all__ = ["bench_rk4", "run_benchmarks"]
+
+
+def _best_of(fn, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def bench_rk4(payload: bool = False, steps: int = 200_000, repeats: int = 5) -> dict:
+    """Microseconds per RK4 step of the vehicle with its six motors (rotor-speed input), compiled loop and per call
+    from Python. Reports the best of ``repeats`` runs (the least disturbed by the other core's load)."""
+    from .model import layout as L
+    from .model.dynamics import new_workspace, rk4_step, rk4_steps
+    from .model.params import hover_state, pack_params
+    from .model.vehicle import default_vehicle
+
+    v = default_vehicle()
+    p = pack_params(v, payload=payload, ground=False)
+    y = hover_state(v)
+    u = y[L.ROTOR].copy() * 1.01
+    d = np.zeros(L.N_DIST)
+    work, diag = new_workspace()
+    rk4_steps(0.0, y, u, d, p, 0, 1e-3, 10, work, diag)  # compile / load cache
+    loop = _best_of(lambda: rk4_steps(0.0, y, u, d, p, 0, 1e-3, steps, work, diag), repeats) / steps
+    n_calls = steps // 10
+
+    def calls():
+        for _ in range(n_calls):
+            rk4_step(0.0, y, u, d, p, 0, 1e-3, work, diag)
+
+    call = _best_of(calls, repeats) / n_calls
+    return {"rk4_us_per_step": loop * 1e6, "rk4_us_per_python_call": call * 1e6}
+
+
+def run_benchmarks(quick: bool = False) -> dict:
+    """All benchmark figures as one flat mapping."""
+    steps = 20_000 if quick else 200_000
+    out = {}
+    r = bench_rk4(payload=False, steps=steps)
+    out["rk4_us_per_step"] = r["rk4_us_per_step"]
+    out["rk4_us_per_python_call"] = r["rk4_us_per_python_call"]
+    r = bench_rk4(payload=True, steps=steps)
+    out["rk4_payload_us_per_step"] = r["rk4_us_per_step"]
+    return out

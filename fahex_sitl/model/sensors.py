@@ -1,0 +1,73 @@
+"""Sensor model: the state estimate the controllers see (position, velocity, attitude, body rates) with seeded noise.
+
+The paper assumes all states are measured by a fusion system (Sect. 2.2); we model its output as truth plus white
+Gaussian noise of configurable standard deviation. Noise samples come from a ``numpy.random.Generator`` passed in,
+drawn in blocks so the compiled path only adds them (reproducible by seed, no global random state).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .rotation import quat_to_euler
+from .vehicle import SensorConfig
+
+__all__ = ["N_MEAS", "measure", "SensorModel"]
+
+N_MEAS = 12  # [pos_ned(3), vel_ned(3), euler(3) roll pitch yaw, omega_b(3)]
+
+
+@njit(cache=True)
+def measure(y: np.ndarray, noise: np.ndarray, sigma: np.ndarray, out: np.ndarray) -> None:
+    """Measurement ``out`` (12,) = truth + ``sigma ⊙ noise``.
+
+    Parameters
+    ----------
+    y : (25,) state
+    noise : (12,) standard normal samples
+    sigma : (4,) standard deviations of position (m), velocity (m/s), attitude (rad), rates (rad/s)
+    out : (12,) [x, y, z, vx, vy, vz, φ, θ, ψ, p, q, r]
+    """
+    roll, pitch, yaw = quat_to_euler(y[6], y[7], y[8], y[9])
+    for i in range(3):
+        out[i] = y[i] + sigma[0] * noise[i]
+        out[3 + i] = y[3 + i] + sigma[1] * noise[3 + i]
+        out[9 + i] = y[10 + i] + sigma[3] * noise[9 + i]
+    out[6] = roll + sigma[2] * noise[6]
+    out[7] = pitch + sigma[2] * noise[7]
+    out[8] = yaw + sigma[2] * noise[8]
+
+
+class SensorModel:
+    """Noisy measurements from a seeded generator.
+
+    Parameters
+    ----------
+    config : noise levels
+    rng : the generator (its state is the sensor's memory)
+    block : how many samples to draw at once
+    """
+
+    def __init__(self, config: SensorConfig, rng: np.random.Generator, block: int = 4096):
+        self.sigma = np.array([config.pos_noise, config.vel_noise, config.att_noise, config.rate_noise])
+        self.rng = rng
+        self.block = block
+        self._buf = np.zeros((0, N_MEAS))
+        self._i = 0
+        self.out = np.zeros(N_MEAS)
+
+    def noise_block(self, n: int) -> np.ndarray:
+        """``n`` rows of standard normal samples (zeros when all sigmas are zero, drawing nothing)."""
+        if not self.sigma.any():
+            return np.zeros((n, N_MEAS))
+        return self.rng.standard_normal((n, N_MEAS))
+
+    def __call__(self, y: np.ndarray) -> np.ndarray:
+        """One measurement of state ``y`` (the returned array is reused)."""
+        if self._i >= len(self._buf):
+            self._buf = self.noise_block(self.block)
+            self._i = 0
+        measure(y, self._buf[self._i], self.sigma, self.out)
+        self._i += 1
+        return self.out
