@@ -1,0 +1,365 @@
+"""The runtime H∞ cascade (paper Fig. 2): guidance → (F_x, F_y, φ_ref, θ_ref), thrust → F_z, roll/pitch and yaw → τ,
+then the WLS allocation → rotor speeds. Compiled with numba; one call is one control tick.
+
+What is added to the paper, and why
+-----------------------------------
+- **Reference generator.** Targets (waypoints, position setpoints) move a reference that respects speed and
+  acceleration limits; the loops track the reference, as PX4's position controller tracks its trajectory
+  generator. A step of 20 m fed to the H∞ loops would saturate every actuator.
+- **Velocity feed-forward.** The rate inputs of the thrust and guidance controllers are ``v − v_ref`` (the
+  reference generator's velocity) instead of ``v``: while cruising there is no lag error; for a fixed target it is
+  the paper's cascade exactly.
+- **Heading frame.** Guidance errors and velocities are rotated by −ψ, so the controller designed at ψ = 0 works
+  at any heading (its outputs are body-frame forces and roll/pitch references).
+- **Force-first lateral split** (``C_LATERAL = 0``, default). The linear guidance plant (Eq. 14) sees the lateral
+  acceleration ``a = F/m + g [−θ, φ]``; the split keeps that total and gives it to the lateral force up to
+  ``C_FLAT_LIMIT`` (inside the attainable set), banking only for the excess — "use mainly lateral forces before
+  starting to bank" (Sect. 1.2), with the vehicle level whenever the force suffices. ``C_LATERAL = 1`` uses the
+  controller's outputs as they are (the paper's literal scheme).
+- **Independent attitude** (``C_ATT_OVR = 1``): roll and pitch follow the commanded values while the same total
+  lateral acceleration is produced by force alone (within ``C_FLAT_LIMIT``) — only a fully actuated vehicle can.
+- **Tilt compensation** of the hover thrust: ``F_z = −m g / (cos φ cos θ) + δF_z``.
+- **Anti-windup**: controllers run in observer form ``x⁺ = A x + B e + L (u_sat − u)`` with ``u_sat`` the clipped
+  output and, for thrust and torques, what the allocation really achieved.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..allocation.wls import wls_achieved, wls_active_set
+from . import layout as CL
+
+__all__ = ["pack_controller", "ss_output", "ss_advance", "reference_update", "cascade_tick", "wrap_pi"]
+
+_C_POS, _C_YAW, _C_VEL, _C_MODE_XY, _C_MODE_Z = CL.C_POS, CL.C_YAW, CL.C_VEL, CL.C_MODE_XY, CL.C_MODE_Z
+_C_ATT_OVR, _C_ROLL, _C_PITCH = CL.C_ATT_OVR, CL.C_ROLL, CL.C_PITCH
+_C_VMAX_H, _C_VMAX_UP, _C_VMAX_DN, _C_AMAX, _C_YAWRATE_MAX = (CL.C_VMAX_H, CL.C_VMAX_UP, CL.C_VMAX_DN, CL.C_AMAX,
+                                                              CL.C_YAWRATE_MAX)
+_C_ARMED, _C_LATERAL, _C_FLAT_LIMIT, _C_MAX_TILT = CL.C_ARMED, CL.C_LATERAL, CL.C_FLAT_LIMIT, CL.C_MAX_TILT
+_C_MODE_YAW, _C_YAWRATE, _C_RESET_REF = CL.C_MODE_YAW, CL.C_YAWRATE, CL.C_RESET_REF
+_S_REF_POS, _S_REF_VEL, _S_REF_YAW, _S_X, _MAXO, _S_F = (CL.S_REF_POS, CL.S_REF_VEL, CL.S_REF_YAW, CL.S_X,
+                                                        CL.MAX_ORDER, CL.S_F)
+
+
+def pack_controller(A, B, C, D, L, low, high) -> np.ndarray:
+    """Flat array ``[n, n_in, n_out, A, B, C, D, L, low, high]`` (row-major) of a discrete controller."""
+    A, B, C, D, L = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D, L))
+    n = A.shape[0] if A.size else 0
+    nin, nout = D.shape[1], D.shape[0]
+    if n > CL.MAX_ORDER:
+        raise ValueError(f"controller order {n} exceeds {CL.MAX_ORDER}")
+    parts = [np.array([n, nin, nout], dtype=float), A.reshape(-1)[: n * n], B.reshape(-1)[: n * nin],
+             C.reshape(-1)[: nout * n], D.reshape(-1), L.reshape(-1)[: n * nout],
+             np.asarray(low, dtype=float), np.asarray(high, dtype=float)]
+    return np.concatenate(parts)
+
+
+@njit(cache=True)
+def ss_output(pk: np.ndarray, x: np.ndarray, x0: int, e: np.ndarray, u: np.ndarray) -> None:
+    """``u = C x + D e`` for the packed controller ``pk`` whose state is ``x[x0:x0+n]``."""
+    n, ni, no = int(pk[0]), int(pk[1]), int(pk[2])
+    oc = 3 + n * n + n * ni
+    od = oc + no * n
+    for i in range(no):
+        s = 0.0
+        for j in range(n):
+            s += pk[oc + i * n + j] * x[x0 + j]
+        for j in range(ni):
+            s += pk[od + i * ni + j] * e[j]
+        u[i] = s
+
+
+@njit(cache=True)
+def ss_limits(pk: np.ndarray, i: int) -> tuple[float, float]:
+    """Output ``i``'s saturation (low, high)."""
+    n, ni, no = int(pk[0]), int(pk[1]), int(pk[2])
+    ol = 3 + n * n + n * ni + no * n + no * ni + n * no
+    return pk[ol + i], pk[ol + no + i]
+
+
+@njit(cache=True)
+def ss_advance(pk: np.ndarray, x: np.ndarray, x0: int, e: np.ndarray, u: np.ndarray, u_sat: np.ndarray,
+               tmp: np.ndarray) -> None:
+    """``x ← A x + B e + L (u_sat − u)`` (observer-form anti-windup)."""
+    n, ni, no = int(pk[0]), int(pk[1]), int(pk[2])
+    oa = 3
+    ob = oa + n * n
+    oc = ob + n * ni
+    od = oc + no * n
+    ol = od + no * ni
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += pk[oa + i * n + j] * x[x0 + j]
+        for j in range(ni):
+            s += pk[ob + i * ni + j] * e[j]
+        for j in range(no):
+            s += pk[ol + i * no + j] * (u_sat[j] - u[j])
+        tmp[i] = s
+    for i in range(n):
+        x[x0 + i] = tmp[i]
+
+
+@njit(cache=True)
+def wrap_pi(a: float) -> float:
+    """Angle wrapped to (−π, π]."""
+    two_pi = 2.0 * math.pi
+    a = (a + math.pi) - two_pi * math.floor((a + math.pi) / two_pi)
+    return a - math.pi
+
+
+@njit(cache=True)
+def _approach(ref: float, vel: float, target: float, vmax: float, amax: float, dt: float) -> tuple[float, float]:
+    """One axis of the reference: speed-limited, acceleration-limited approach to ``target`` (no overshoot)."""
+    d = target - ref
+    dist = abs(d)
+    v_des = min(vmax, math.sqrt(2.0 * amax * dist), dist / dt)
+    v_des = v_des if d >= 0.0 else -v_des
+    dv = v_des - vel
+    lim = amax * dt
+    if dv > lim:
+        dv = lim
+    elif dv < -lim:
+        dv = -lim
+    vel += dv
+    ref += vel * dt
+    return ref, vel
+
+
+@njit(cache=True)
+def reference_update(cmd: np.ndarray, cst: np.ndarray, dt: float) -> None:
+    """Advance the reference position/velocity/heading toward the command."""
+    amax = cmd[_C_AMAX]
+    rx, ry = cst[_S_REF_POS], cst[_S_REF_POS + 1]
+    vx, vy = cst[_S_REF_VEL], cst[_S_REF_VEL + 1]
+    vmax = cmd[_C_VMAX_H]
+    if cmd[_C_MODE_XY] == 0.0:
+        # along the straight line to the target (the path is a line, not an L); cross-track speed decays
+        dx, dy = cmd[_C_POS] - rx, cmd[_C_POS + 1] - ry
+        dist = math.sqrt(dx * dx + dy * dy)
+        if dist > 1e-12:
+            ux, uy = dx / dist, dy / dist
+            s = vx * ux + vy * uy
+            s_new, v_new = _approach(0.0, s, dist, vmax, amax, dt)
+            cx, cy = vx - s * ux, vy - s * uy
+        else:
+            ux, uy, s_new, v_new, cx, cy = 0.0, 0.0, 0.0, 0.0, vx, vy
+        cn = math.sqrt(cx * cx + cy * cy)
+        k = max(0.0, cn - amax * dt) / cn if cn > 0.0 else 0.0
+        cx *= k
+        cy *= k
+        vx, vy = v_new * ux + cx, v_new * uy + cy
+        rx += s_new * ux + cx * dt
+        ry += s_new * uy + cy * dt
+    else:
+        for i in range(2):
+            tv = cmd[_C_VEL + i]
+            vv = vx if i == 0 else vy
+            dv = tv - vv
+            lim = amax * dt
+            dv = min(max(dv, -lim), lim)
+            vv += dv
+            if i == 0:
+                vx = vv
+            else:
+                vy = vv
+        sp = math.sqrt(vx * vx + vy * vy)
+        if sp > vmax:
+            vx *= vmax / sp
+            vy *= vmax / sp
+        rx += vx * dt
+        ry += vy * dt
+    cst[_S_REF_POS], cst[_S_REF_POS + 1] = rx, ry
+    cst[_S_REF_VEL], cst[_S_REF_VEL + 1] = vx, vy
+
+    rz, vz = cst[_S_REF_POS + 2], cst[_S_REF_VEL + 2]
+    if cmd[_C_MODE_Z] == 0.0:
+        vlim = cmd[_C_VMAX_UP] if cmd[_C_POS + 2] < rz else cmd[_C_VMAX_DN]
+        rz, vz = _approach(rz, vz, cmd[_C_POS + 2], vlim, amax, dt)
+    else:
+        tv = min(max(cmd[_C_VEL + 2], -cmd[_C_VMAX_UP]), cmd[_C_VMAX_DN])
+        dv = min(max(tv - vz, -amax * dt), amax * dt)
+        vz += dv
+        rz += vz * dt
+    cst[_S_REF_POS + 2], cst[_S_REF_VEL + 2] = rz, vz
+
+    ryaw = cst[_S_REF_YAW]
+    rate = cmd[_C_YAWRATE_MAX]
+    if cmd[_C_MODE_YAW] == 0.0:
+        e = wrap_pi(cmd[_C_YAW] - ryaw)
+        step = rate * dt
+        e = min(max(e, -step), step)
+    else:
+        e = min(max(cmd[_C_YAWRATE], -rate), rate) * dt
+    cst[_S_REF_YAW] = wrap_pi(ryaw + e)
+
+
+@njit(cache=True)
+def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, mass: float, g: float,
+                 thr: np.ndarray, gui: np.ndarray, rp: np.ndarray, yw: np.ndarray,
+                 M: np.ndarray, lb: np.ndarray, ub: np.ndarray, wv: np.ndarray, wu: np.ndarray, gamma: float,
+                 kt_eff: np.ndarray, wset: np.ndarray, ws, max_iter: int, scratch: np.ndarray,
+                 out: np.ndarray) -> None:
+    """One control tick of the cascade.
+
+    Parameters
+    ----------
+    meas : (12,) measured [pos NED, vel NED, roll, pitch, yaw, p, q, r]
+    cmd : (N_CMD,) command vector (``fahex_sitl.control.layout.C_*``)
+    cst : (N_CSTATE,) cascade memory (reference, controller states, last thrusts)
+    dt : control period (s)
+    mass, g : vehicle mass (kg) and gravity (m/s²)
+    thr, gui, rp, yw : packed discrete controllers (:func:`pack_controller`)
+    M, lb, ub, wv, wu, gamma, wset, ws, max_iter : allocation problem (``fahex_sitl.allocation.wls``), with M the
+        effectiveness matrix times rotor health
+    kt_eff : (6,) thrust coefficient times rotor health (N s²); 0 for a failed rotor
+    scratch : (64,) work array
+    out : (N_OUT,) per-tick outputs (``fahex_sitl.control.layout.O_*``)
+    """
+    x = cst
+    e = scratch[0:4]
+    u = scratch[4:8]
+    us = scratch[8:12]
+    tmp = scratch[12:24]
+    v = scratch[24:30]
+    ach = scratch[30:36]
+    f = cst[_S_F:_S_F + 6]
+
+    if cmd[_C_ARMED] == 0.0 or cmd[_C_RESET_REF] != 0.0:
+        for i in range(3):
+            cst[_S_REF_POS + i] = meas[i]
+            cst[_S_REF_VEL + i] = 0.0
+        cst[_S_REF_YAW] = meas[8]
+        for i in range(CL.N_LOOPS * _MAXO):
+            cst[_S_X + i] = 0.0
+        cmd[_C_RESET_REF] = 0.0
+    if cmd[_C_ARMED] == 0.0:
+        for i in range(CL.N_OUT):
+            out[i] = 0.0
+        for i in range(6):
+            f[i] = 0.0
+            wset[i] = 0
+        out[CL.O_REF_POS], out[CL.O_REF_POS + 1], out[CL.O_REF_POS + 2] = meas[0], meas[1], meas[2]
+        out[CL.O_REF_YAW] = meas[8]
+        return
+
+    reference_update(cmd, cst, dt)
+    roll, pitch, yaw = meas[6], meas[7], meas[8]
+
+    # ---- thrust (Eq. 13): [z_ref - z, v_z - v_z,ref] -> dF_z
+    x_thr = _S_X + CL.LOOP_THRUST * _MAXO
+    e[0] = cst[_S_REF_POS + 2] - meas[2]
+    e[1] = meas[5] - cst[_S_REF_VEL + 2]
+    ss_output(thr, x, x_thr, e, u)
+    lo_t, hi_t = ss_limits(thr, 0)
+    dfz_cmd = u[0]
+    dfz = min(max(dfz_cmd, lo_t), hi_t)
+    cc = math.cos(roll) * math.cos(pitch)
+    cc = max(cc, 0.5)
+    fz_hover = -mass * g / cc
+
+    # ---- guidance (Eq. 14) in the heading frame
+    x_gui = _S_X + CL.LOOP_GUIDANCE * _MAXO
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    ex, ey = cst[_S_REF_POS] - meas[0], cst[_S_REF_POS + 1] - meas[1]
+    vx, vy = meas[3] - cst[_S_REF_VEL], meas[4] - cst[_S_REF_VEL + 1]
+    eg = scratch[36:40]
+    ug = scratch[40:44]
+    ugs = scratch[44:48]
+    eg[0] = cy * ex + sy * ey
+    eg[1] = -sy * ex + cy * ey
+    eg[2] = cy * vx + sy * vy
+    eg[3] = -sy * vx + cy * vy
+    ss_output(gui, x, x_gui, eg, ug)
+    for i in range(4):
+        lo, hi = ss_limits(gui, i)
+        ugs[i] = min(max(ug[i], lo), hi)
+        out[CL.O_GUID + i] = ug[i]
+    fx, fy, phi_c, theta_c = ugs[0], ugs[1], ugs[2], ugs[3]
+    flat = cmd[_C_FLAT_LIMIT]
+    tilt_max = cmd[_C_MAX_TILT]
+    if cmd[_C_ATT_OVR] != 0.0 or cmd[_C_LATERAL] == 0.0:
+        # total lateral acceleration the linear plant would see, heading frame
+        ax = fx / mass - g * theta_c
+        ay = fy / mass + g * phi_c
+        if cmd[_C_ATT_OVR] != 0.0:
+            phi_c, theta_c = cmd[_C_ROLL], cmd[_C_PITCH]
+            fx = mass * (ax + g * theta_c)
+            fy = mass * (ay - g * phi_c)
+            fn = math.sqrt(fx * fx + fy * fy)
+            if fn > flat:
+                fx *= flat / fn
+                fy *= flat / fn
+        else:
+            fx, fy = mass * ax, mass * ay
+            fn = math.sqrt(fx * fx + fy * fy)
+            if fn <= flat:
+                phi_c, theta_c = 0.0, 0.0
+            else:
+                kx, ky = fx * flat / fn, fy * flat / fn
+                theta_c = -(ax - kx / mass) / g
+                phi_c = (ay - ky / mass) / g
+                fx, fy = kx, ky
+    phi_c = min(max(phi_c, -tilt_max), tilt_max)
+    theta_c = min(max(theta_c, -tilt_max), tilt_max)
+    out[CL.O_ATT_REF], out[CL.O_ATT_REF + 1] = phi_c, theta_c
+
+    # ---- roll/pitch (Eq. 15)
+    x_rp = _S_X + CL.LOOP_ROLLPITCH * _MAXO
+    er = scratch[48:52]
+    ur = scratch[52:54]
+    er[0] = phi_c - roll
+    er[1] = theta_c - pitch
+    er[2] = meas[9]
+    er[3] = meas[10]
+    ss_output(rp, x, x_rp, er, ur)
+    lo0, hi0 = ss_limits(rp, 0)
+    lo1, hi1 = ss_limits(rp, 1)
+    # ---- yaw
+    x_yw = _S_X + CL.LOOP_YAW * _MAXO
+    ey_ = scratch[54:56]
+    uy = scratch[56:57]
+    ey_[0] = wrap_pi(cst[_S_REF_YAW] - yaw)
+    ey_[1] = meas[11]
+    ss_output(yw, x, x_yw, ey_, uy)
+    lo2, hi2 = ss_limits(yw, 0)
+
+    v[0] = fx
+    v[1] = fy
+    v[2] = fz_hover + dfz
+    v[3] = min(max(ur[0], lo0), hi0)
+    v[4] = min(max(ur[1], lo1), hi1)
+    v[5] = min(max(uy[0], lo2), hi2)
+
+    # ---- allocation
+    it, _exact = wls_active_set(M, v, f, lb, ub, wv, wu, gamma, f, wset, ws, max_iter)
+    wls_achieved(M, f, ach)
+    nsat = 0
+    for i in range(6):
+        if f[i] <= lb[i] + 1e-9 or f[i] >= ub[i] - 1e-9:
+            nsat += 1
+        out[CL.O_F + i] = f[i]
+        out[CL.O_OMEGA + i] = math.sqrt(max(f[i], 0.0) / kt_eff[i]) if kt_eff[i] > 0.0 else 0.0
+        out[CL.O_WRENCH + i] = v[i]
+        out[CL.O_ACHIEVED + i] = ach[i]
+    out[CL.O_N_SAT] = nsat
+    out[CL.O_ITER] = it
+    out[CL.O_REF_POS], out[CL.O_REF_POS + 1], out[CL.O_REF_POS + 2] = (cst[_S_REF_POS], cst[_S_REF_POS + 1],
+                                                                     cst[_S_REF_POS + 2])
+    out[CL.O_REF_YAW] = cst[_S_REF_YAW]
+
+    # ---- controller state updates with anti-windup on what was really applied
+    us[0] = min(max(ach[2] - fz_hover, lo_t), hi_t)
+    ss_advance(thr, x, x_thr, e, u, us, tmp)
+    ss_advance(gui, x, x_gui, eg, ug, ugs, tmp)
+    ur_s = scratch[58:60]
+    ur_s[0] = min(max(ach[3], lo0), hi0)
+    ur_s[1] = min(max(ach[4], lo1), hi1)
+    ss_advance(rp, x, x_rp, er, ur, ur_s, tmp)
+    uy_s = scratch[60:61]
+    uy_s[0] = min(max(ach[5], lo2), hi2)
+    ss_advance(yw, x, x_yw, ey_, uy, uy_s, tmp)
