@@ -44,7 +44,20 @@ def bench_rk4(payload: bool = False, steps: int = 200_000, repeats: int = 5) -> 
     return {"rk4_us_per_step": loop * 1e6, "rk4_us_per_python_call": call * 1e6}
 
 
-def run_benchmarks(quick: bool = False) -> dict:
+def bench_design() -> dict:
+    """Wall-clock seconds of the whole cascade design (four loops, full and reduced order, analysis)."""
+    from .design.cascade_design import design_cascade
+    from .model.vehicle import default_vehicle
+
+    t0 = time.perf_counter()
+    designs = design_cascade(default_vehicle())
+    out = {"design_seconds": time.perf_counter() - t0}
+    for name, d in designs.items():
+        out[f"design_{name}_seconds"] = d.seconds
+    return out
+
+
+def run_benchmarks(quick: bool = False, design: bool = False) -> dict:
     """All benchmark figures as one flat mapping."""
     steps = 20_000 if quick else 200_000
     out = {}
@@ -53,4 +66,31 @@ def run_benchmarks(quick: bool = False) -> dict:
     out["rk4_us_per_python_call"] = r["rk4_us_per_python_call"]
     r = bench_rk4(payload=True, steps=steps)
     out["rk4_payload_us_per_step"] = r["rk4_us_per_step"]
+    out.update(bench_closed_loop(seconds=20.0 if quick else 120.0))
+    if design:
+        out.update(bench_design())
+    return out
+
+
+def bench_closed_loop(seconds: float = 120.0) -> dict:
+    """Real-time factor of the closed loop (1 kHz physics, 500 Hz cascade + allocation), shipped controllers,
+    hovering with small disturbances, without and with the cable payload; best of three runs."""
+    from .model.params import WinchProfile, hover_state
+    from .model.vehicle import default_vehicle
+    from .sitl.engine import DIST_FORCE, ClosedLoop
+
+    v = default_vehicle()
+    out = {}
+    for label, payload in (("rtf", False), ("rtf_payload", True)):
+        best = 0.0
+        for _ in range(3):
+            loop = ClosedLoop(v, state=hover_state(v, (0.0, 0.0, -5.0)), payload=payload,
+                              winch=WinchProfile(0.1, 3.0, 1.0, seconds / 2))
+            loop.add_disturbance(1.0, 3.0, DIST_FORCE, 1, 0.5)
+            loop.arm()
+            loop.advance(0.1)  # compile / load cache
+            t0 = time.perf_counter()
+            loop.advance(seconds)
+            best = max(best, seconds / (time.perf_counter() - t0))
+        out[label] = best
     return out

@@ -1,6 +1,7 @@
 """``fahex-sitl``: the one command-line entry point.
 
-Subcommands: ``openloop`` (Sect. 4.1 linear vs nonlinear step), ``attainable`` (Figs. 7–8), ``bench``.
+Subcommands: ``design`` (H∞ designs and artifacts), ``scenario`` and ``montecarlo``
+(closed-loop runs), ``openloop`` (Sect. 4.1 linear vs nonlinear step), ``attainable`` (Figs. 7–8), ``bench``.
 Commands that produce figures also take ``--json`` and then print one JSON object on stdout.
 A user's mistake (bad YAML, missing file) prints one line ``error: …`` on stderr and exits with status 2.
 """
@@ -107,11 +108,130 @@ def cmd_attainable(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_design(args: argparse.Namespace) -> int:
+    """Sect. 3–4.2: the four loops, full vs reduced order, analysed; artifacts written (DESIGN.md §4)."""
+    import time
+
+    from .design.analysis import cascade_modes
+    from .design.cascade_design import design_cascade, write_artifacts
+    from .design.loops import LOOP_ORDER, load_loop, LOOPS_DIR
+    from .control.artifact import CONTROLLERS_DIR, load_cascade
+
+    v = _vehicle(args)
+    loops = None
+    if args.loops is not None:
+        loops = {n: load_loop(args.loops / f"{n}.yaml") for n in LOOP_ORDER}
+    log = (lambda s: print(s, file=sys.stderr)) if args.json else print
+    t0 = time.perf_counter()
+    designs = design_cascade(v, loops, progress=log)
+    seconds = time.perf_counter() - t0
+    out_dir = CONTROLLERS_DIR if args.install else args.output
+    paths = write_artifacts(v, designs, out_dir, control_hz=args.control_hz)
+    arts = load_cascade(out_dir, vehicle_hash=v.hash(), dt=1.0 / args.control_hz)
+    modes = {m: cascade_modes(v, arts, lateral_mode=m) for m in ("force_first", "paper")}
+    figs = []
+    if not args.no_plots:
+        from .plots.design import plot_cascade_poles, plot_poles, plot_sensitivities
+
+        figs = [str(plot_sensitivities(d, args.out)) for d in designs.values()]
+        figs += [str(plot_poles(designs, args.out)), str(plot_cascade_poles(modes, args.out))]
+    loops_out = {}
+    for name, d in designs.items():
+        r = d.record()
+        loops_out[name] = {
+            "order": r["order"], "full_order": r["full_order"], "gamma": r["gamma"], "gamma_full": r["gamma_full"],
+            "gamma_ratio": r["gamma"] / r["gamma_full"], "bandwidth_rad_s": r["bandwidth_rad_s"],
+            "bandwidth_full_rad_s": r["bandwidth_full_rad_s"], "channel_norms": r["channel_norms"],
+            "channel_norms_full": r["channel_norms_full"], "min_damping": r["min_damping"],
+            "slowest_pole_real": r["slowest_pole_real"], "margins": r["margins"], "seconds": r["seconds"]}
+    cascade = {m: {"stable": c.stable, "spectral_radius": c.spectral_radius, "slowest_pole_real": c.slowest_real,
+                   "min_damping": c.min_damping} for m, c in modes.items()}
+    data = {"loops": loops_out, "cascade": cascade, "seconds": seconds, "artifacts": [str(p) for p in paths],
+            "figures": figs, "paper": {"thrust_bandwidth_rad_s": 1.25, "thrust_Sd_norm": 0.0180,
+                                       "pole_real_below": -0.65, "damping_above": 0.7}}
+    lines = [f"{'loop':10s} {'order':>5s} {'full':>4s} {'gamma':>8s} {'gamma_full':>10s} {'ratio':>6s} "
+             f"{'bw rad/s':>8s} {'min zeta':>8s} {'seconds':>7s}"]
+    for n, d in loops_out.items():
+        lines.append(f"{n:10s} {d['order']:5d} {d['full_order']:4d} {d['gamma']:8.4f} {d['gamma_full']:10.4f} "
+                     f"{d['gamma_ratio']:6.3f} {d['bandwidth_rad_s']:8.3f} {d['min_damping']:8.3f} "
+                     f"{d['seconds']:7.1f}")
+    lines.append("criterion: max of the Eq. (12) channel norms on P(s) of Eq. (11), for both designs")
+    th = loops_out["thrust"]
+    lines.append(f"thrust: bandwidth {th['bandwidth_rad_s']:.3f} rad/s (paper 1.25), ||T_d->z1|| = "
+                 f"{th['channel_norms']['d->z1']:.4f} (paper 0.0180)")
+    for m, c in cascade.items():
+        lines.append(f"cascade ({m}): {'stable' if c['stable'] else 'UNSTABLE'}, slowest pole Re = "
+                     f"{c['slowest_pole_real']:.3f} (paper < -0.65), min damping {c['min_damping']:.3f} "
+                     f"(paper > 0.7)")
+    lines.append(f"total design time {seconds:.1f} s; artifacts in {out_dir}")
+    lines += [f"  figure: {f}" for f in figs]
+    _emit(args, data, "\n".join(lines))
+    return 0
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    """Issue 4: run a scenario file in closed loop with the nonlinear model and print its metrics."""
+    from .scenarios.runner import run_file
+    from .scenarios.spec import load_scenario
+
+    scn = load_scenario(args.file)
+    res = run_file(args.file)
+    figs = []
+    if args.plots:
+        from .plots.scenario import plot_scenario
+
+        figs = [str(p) for p in plot_scenario(res, scn, args.out)]
+    if args.rrd:
+        from .logging.rerun_log import write_recording
+
+        write_recording(res.loop, args.rrd, name=scn.name)
+        figs.append(str(args.rrd))
+    data = res.to_dict()
+    data["outputs"] = figs
+    m = res.metrics
+    lines = [f"{scn.name}: {res.status.value}, {'PASS' if res.passed else 'FAIL'} "
+             f"({m['t_end']:.1f} s simulated in {res.wall_seconds:.2f} s)"]
+    for k in ("rms_pos_error", "max_pos_error", "max_tilt_deg", "saturated_time", "max_recovery_time",
+              "waypoints_reached"):
+        if k in m:
+            val = m[k]
+            lines.append(f"  {k:20s} {val:.4f}" if isinstance(val, float) else f"  {k:20s} {val}")
+    for d in m.get("disturbances", []):
+        rt = "not recovered" if d["recovery_time"] is None else f"recovered in {d['recovery_time']:.2f} s"
+        lines.append(f"  disturbance at {d['t']:6.1f} s: peak error {d['peak_error']:.3f} m, {rt}")
+    lines += [f"  failure: {f}" for f in res.failures]
+    lines += [f"  output: {f}" for f in figs]
+    _emit(args, data, "\n".join(lines))
+    return 0 if res.passed else 1
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    """Issue 4: Monte Carlo over m, I and the six motor time constants (uniform within ±spread)."""
+    from .scenarios.montecarlo import monte_carlo
+
+    mc = monte_carlo(args.file, draws=args.draws, spread=args.spread, seed=args.seed)
+    figs = []
+    if not args.no_plots:
+        from .scenarios.montecarlo import plot_monte_carlo
+
+        figs = [str(plot_monte_carlo(mc, args.out))]
+    data = mc.summary()
+    data["figures"] = figs
+    lines = [f"{mc.name}: {data['draws']} draws (±{100 * args.spread:.0f} % on m, I_xx, I_yy, I_zz, 6 motor tau): "
+             f"{data['stable']} stable, {data['passed']} passed, {data['seconds']:.1f} s"]
+    for k, st in data["metrics"].items():
+        lines.append(f"  {k:18s} min {st['min']:.4f}  median {st['median']:.4f}  p95 {st['p95']:.4f}  "
+                     f"max {st['max']:.4f}")
+    lines += [f"  figure: {f}" for f in figs]
+    _emit(args, data, "\n".join(lines))
+    return 0 if data["stable"] == data["draws"] else 1
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """Speed figures (DESIGN.md §6)."""
     from .bench import run_benchmarks
 
-    data = run_benchmarks(quick=args.quick)
+    data = run_benchmarks(quick=args.quick, design=args.design)
     lines = [f"{k:32s} {v:10.3f}" for k, v in data.items()]
     _emit(args, data, "\n".join(lines))
     return 0
@@ -139,9 +259,36 @@ def build_parser() -> argparse.ArgumentParser:
     common(p)
     p.set_defaults(func=cmd_attainable)
 
+    p = sub.add_parser("design", help="H-infinity designs of the four loops; writes controller artifacts")
+    common(p)
+    p.add_argument("--loops", type=Path, default=None, help="directory of loop YAMLs (default: the shipped ones)")
+    p.add_argument("--output", type=Path, default=Path("out/controllers"), help="artifact directory")
+    p.add_argument("--install", action="store_true", help="write the artifacts into the package (shipped defaults)")
+    p.add_argument("--control-hz", type=float, default=500.0, help="control rate for the discretisation")
+    p.set_defaults(func=cmd_design)
+
+    p = sub.add_parser("scenario", help="run a scenario file in closed loop and print its metrics")
+    p.add_argument("file", type=Path)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plots", action="store_true", help="save figures")
+    p.add_argument("--out", type=Path, default=Path("out"), help="directory for figures (default: out/)")
+    p.add_argument("--rrd", type=Path, default=None, help="write a rerun recording")
+    p.set_defaults(func=cmd_scenario)
+
+    p = sub.add_parser("montecarlo", help="Monte Carlo of a scenario over mass, inertia and motor lags")
+    p.add_argument("file", type=Path)
+    p.add_argument("--draws", type=int, default=200)
+    p.add_argument("--spread", type=float, default=0.2, help="relative half-width of the uniform draws")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--out", type=Path, default=Path("out"))
+    p.add_argument("--no-plots", action="store_true")
+    p.set_defaults(func=cmd_montecarlo)
+
     p = sub.add_parser("bench", help="speed benchmarks")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
+    p.add_argument("--design", action="store_true", help="also time the whole cascade design")
     p.set_defaults(func=cmd_bench)
     return parser
 

@@ -43,6 +43,7 @@ _C_ARMED, _C_LATERAL, _C_FLAT_LIMIT, _C_MAX_TILT = CL.C_ARMED, CL.C_LATERAL, CL.
 _C_MODE_YAW, _C_YAWRATE, _C_RESET_REF = CL.C_MODE_YAW, CL.C_YAWRATE, CL.C_RESET_REF
 _S_REF_POS, _S_REF_VEL, _S_REF_YAW, _S_X, _MAXO, _S_F = (CL.S_REF_POS, CL.S_REF_VEL, CL.S_REF_YAW, CL.S_X,
                                                         CL.MAX_ORDER, CL.S_F)
+_S_TILT, _C_TILT_TC = CL.S_TILT, CL.C_TILT_TC
 
 
 def pack_controller(A, B, C, D, L, low, high) -> np.ndarray:
@@ -236,6 +237,8 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
         cst[_S_REF_YAW] = meas[8]
         for i in range(CL.N_LOOPS * _MAXO):
             cst[_S_X + i] = 0.0
+        cst[_S_TILT] = 0.0
+        cst[_S_TILT + 1] = 0.0
         cmd[_C_RESET_REF] = 0.0
     if cmd[_C_ARMED] == 0.0:
         for i in range(CL.N_OUT):
@@ -280,14 +283,17 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
         ugs[i] = min(max(ug[i], lo), hi)
         out[CL.O_GUID + i] = ug[i]
     fx, fy, phi_c, theta_c = ugs[0], ugs[1], ugs[2], ugs[3]
+    hold_guidance = False
     flat = cmd[_C_FLAT_LIMIT]
     tilt_max = cmd[_C_MAX_TILT]
     if cmd[_C_ATT_OVR] != 0.0 or cmd[_C_LATERAL] == 0.0:
-        # total lateral acceleration the linear plant would see, heading frame
-        ax = fx / mass - g * theta_c
-        ay = fy / mass + g * phi_c
+        # the net lateral acceleration the linear design asks for (Eq. 14), from the raw outputs: clipping the
+        # four outputs one by one would break their balance (the design may use F and tilt against each other)
+        ax = ug[0] / mass - g * ug[3]
+        ay = ug[1] / mass + g * ug[2]
         if cmd[_C_ATT_OVR] != 0.0:
-            phi_c, theta_c = cmd[_C_ROLL], cmd[_C_PITCH]
+            phi_c = min(max(cmd[_C_ROLL], -tilt_max), tilt_max)
+            theta_c = min(max(cmd[_C_PITCH], -tilt_max), tilt_max)
             fx = mass * (ax + g * theta_c)
             fy = mass * (ay - g * phi_c)
             fn = math.sqrt(fx * fx + fy * fy)
@@ -298,14 +304,33 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
             fx, fy = mass * ax, mass * ay
             fn = math.sqrt(fx * fx + fy * fy)
             if fn <= flat:
-                phi_c, theta_c = 0.0, 0.0
+                phi_t, theta_t = 0.0, 0.0
             else:
                 kx, ky = fx * flat / fn, fy * flat / fn
-                theta_c = -(ax - kx / mass) / g
-                phi_c = (ay - ky / mass) / g
-                fx, fy = kx, ky
-    phi_c = min(max(phi_c, -tilt_max), tilt_max)
-    theta_c = min(max(theta_c, -tilt_max), tilt_max)
+                theta_t = min(max(-(ax - kx / mass) / g, -tilt_max), tilt_max)
+                phi_t = min(max((ay - ky / mass) / g, -tilt_max), tilt_max)
+            # the tilt that carries the excess is low-passed: the guidance was designed for an instantaneous
+            # actuator, and the excess would otherwise reach the (slower) attitude loop at the full force gain
+            tc = cmd[_C_TILT_TC]
+            k = dt / (tc + dt) if tc > 0.0 else 1.0
+            cst[_S_TILT] += k * (phi_t - cst[_S_TILT])
+            cst[_S_TILT + 1] += k * (theta_t - cst[_S_TILT + 1])
+            phi_c, theta_c = cst[_S_TILT], cst[_S_TILT + 1]
+            # the lateral force makes up what the tilt does not (within the flat limit)
+            fx = mass * (ax + g * theta_c)
+            fy = mass * (ay - g * phi_c)
+            fn = math.sqrt(fx * fx + fy * fy)
+            if fn > flat:
+                fx *= flat / fn
+                fy *= flat / fn
+        # anti-windup by conditional integration: while the net demand cannot be met (force and tilt both at
+        # their limits) the guidance state is held (its slow modes are the integral action)
+        dax = ax - (fx / mass - g * theta_c)
+        day = ay - (fy / mass + g * phi_c)
+        for i in range(4):
+            ugs[i] = ug[i]
+        if abs(dax) + abs(day) > 1e-9:
+            hold_guidance = True
     out[CL.O_ATT_REF], out[CL.O_ATT_REF + 1] = phi_c, theta_c
 
     # ---- roll/pitch (Eq. 15)
@@ -355,7 +380,8 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
     # ---- controller state updates with anti-windup on what was really applied
     us[0] = min(max(ach[2] - fz_hover, lo_t), hi_t)
     ss_advance(thr, x, x_thr, e, u, us, tmp)
-    ss_advance(gui, x, x_gui, eg, ug, ugs, tmp)
+    if not hold_guidance:
+        ss_advance(gui, x, x_gui, eg, ug, ugs, tmp)
     ur_s = scratch[58:60]
     ur_s[0] = min(max(ach[3], lo0), hi0)
     ur_s[1] = min(max(ach[4], lo1), hi1)

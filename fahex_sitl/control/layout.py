@@ -23,7 +23,8 @@ C_MAX_TILT = 20      # rad
 C_MODE_YAW = 21      # 0 heading, 1 yaw rate
 C_YAWRATE = 22       # rad/s, used in yaw-rate mode
 C_RESET_REF = 23     # 1: snap the reference to the measured state on the next tick (then cleared)
-N_CMD = 24
+C_TILT_TC = 24       # s, time constant of the tilt the force-first split commands (0: none)
+N_CMD = 25
 
 # ---- cascade memory --------------------------------------------------------------------------------------------------
 S_REF_POS = 0        # 0..2 reference position NED (m)
@@ -33,7 +34,8 @@ S_X = 8              # controller states: loop k at S_X + k * MAX_ORDER
 MAX_ORDER = 10
 N_LOOPS = 4
 S_F = S_X + N_LOOPS * MAX_ORDER   # previous rotor thrusts (warm start), 6
-N_CSTATE = S_F + 6
+S_TILT = S_F + 6     # 2: low-passed roll, pitch of the force-first split
+N_CSTATE = S_TILT + 2
 
 LOOP_THRUST, LOOP_GUIDANCE, LOOP_ROLLPITCH, LOOP_YAW = 0, 1, 2, 3
 

@@ -42,6 +42,7 @@ class Rates:
 class CascadeSettings:
     lateral_mode: str = spec("force_first", choices=("force_first", "paper"))
     flat_limit: float = spec(1.0, unit="N", min=0.0)
+    tilt_time_constant: float = spec(0.25, unit="s", min=0.0, doc="low-pass on the tilt of the force-first split")
     max_tilt_deg: float = spec(30.0, unit="deg", min=0.0, max=80.0)
     max_speed_h: float = spec(5.0, unit="m/s", min=0.0, min_exclusive=True)
     max_speed_up: float = spec(2.0, unit="m/s", min=0.0, min_exclusive=True)
@@ -142,8 +143,8 @@ class PassCriteria:
 @dataclass(frozen=True)
 class Scenario:
     name: str = spec()
-    description: str = spec("")
     duration: float = spec(unit="s", min=0.0, min_exclusive=True, max=86400.0)
+    description: str = spec("")
     seed: int = spec(0, min=0)
     vehicle: str | None = spec(None, doc="vehicle YAML path (relative to the scenario file); null: the shipped one")
     controllers: str | None = spec(None, doc="controller artifact directory; null: the shipped ones")

@@ -168,6 +168,7 @@ class EngineOptions:
     control_hz: float = 500.0
     lateral_mode: str = "force_first"     # or "paper"
     flat_limit: float = 1.0               # N, lateral force before banking (hover set is 1.19 N in any direction)
+    tilt_time_constant: float = 0.25      # s, low-pass on the tilt that carries the lateral excess
     max_tilt_deg: float = 30.0
     max_speed_h: float = 5.0
     max_speed_up: float = 2.0
@@ -248,6 +249,7 @@ class ClosedLoop:
         self.cmd[CL.C_FLAT_LIMIT] = options.flat_limit
         self.cmd[CL.C_MAX_TILT] = math.radians(options.max_tilt_deg)
         self.cmd[CL.C_RESET_REF] = 1.0  # the reference starts where the vehicle is
+        self.cmd[CL.C_TILT_TC] = options.tilt_time_constant
         # disturbances, wind, sensors
         self.base = np.zeros(L.N_DIST)
         self.table = np.zeros((0, 5))

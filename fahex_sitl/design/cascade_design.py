@@ -1,0 +1,244 @@
+"""``fahex-sitl design``: the four loops of the paper, full order (Riccati reference) and reduced order
+(structured H∞), analysed, discretised and written as controller artifacts (DESIGN.md §4).
+
+Criterion (stated once, used for both designs): γ = max over the four channels of Eq. (12) of their H∞ norms,
+on the same generalized plant P(s) of Eq. (11). The full-order controller minimises the joint norm ‖T_wz‖∞ (the
+classical problem); its γ is evaluated on this criterion. The reduced-order controller minimises the criterion
+directly (non-smooth, :func:`fahex_sitl.design.structured.hinfstruct`).
+
+Secondary objective. The max-of-channels optimum is flat in the channels that are not active: the solver may stop
+with the disturbance channel d→z₁ at γ although a controller with the same γ rejects disturbances far better (the
+full-order controller makes it 10⁻⁵, the paper's thrust design 0.018). After the minimax, the d→z₁ channel is
+weighted ``refine_weight`` (10) times γ/‖T_d‖ and the problem re-solved from the optimum plus two random starts; a
+result is kept only if the unweighted criterion grows by less than ``refine_tol`` (0.5 %) and ‖T_d‖ drops by at
+least 10 %. This is the lexicographic refinement that hard/soft goals give in MATLAB's systune.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..control.artifact import CASCADE_SIGNALS, CONTROLLERS_DIR, dump_controller
+from ..model.linearize import linearize
+from ..model.vehicle import VehicleConfig
+from .analysis import bandwidth, bandwidth_t, close_loop, damping, loop_margins
+from .fullorder import hinfsyn_full
+from .loops import LOOP_ORDER, GeneralizedPlant, LoopDefinition, build_generalized_plant, default_loops
+from .lti import StateSpace
+from .structured import SolverOptions, TunableSS, evaluate, hinfstruct
+
+__all__ = ["LoopDesign", "design_loop", "design_cascade", "discretise", "antiwindup_gain", "write_artifacts",
+           "CHANNEL_NAMES"]
+
+CHANNEL_NAMES = ("r->z1", "d->z1", "n->z1", "r->z2")
+
+
+@dataclass
+class LoopDesign:
+    """Everything known about one designed loop."""
+
+    loop: LoopDefinition
+    gp: GeneralizedPlant
+    K: StateSpace
+    K_full: StateSpace
+    gamma: float
+    gamma_full: float
+    gamma_joint_full: float
+    norms: dict
+    norms_full: dict
+    peak_frequencies: dict
+    poles: np.ndarray
+    poles_full: np.ndarray
+    margins: list
+    bandwidth_rad_s: float
+    bandwidth_full_rad_s: float
+    bandwidth_t_rad_s: float
+    seconds: float
+    starts: int
+    refined: list = field(default_factory=list)
+
+    def record(self) -> dict:
+        """The design record stored in the artifact (plain numbers)."""
+        def cplx(p):
+            return [[float(z.real), float(z.imag)] for z in sorted(p, key=lambda z: (z.real, z.imag))]
+
+        return {
+            "order": int(self.K.nx), "full_order": int(self.K_full.nx), "gamma": float(self.gamma),
+            "gamma_full": float(self.gamma_full), "gamma_joint_full": float(self.gamma_joint_full),
+            "criterion": "max of the Eq. (12) channel H-infinity norms on P(s) of Eq. (11)",
+            "channel_norms": {k: float(v) for k, v in self.norms.items()},
+            "channel_norms_full": {k: float(v) for k, v in self.norms_full.items()},
+            "peak_frequencies_rad_s": {k: float(v) for k, v in self.peak_frequencies.items()},
+            "closed_loop_poles": cplx(self.poles),
+            "min_damping": float(np.min(damping(self.poles))) if self.poles.size else 1.0,
+            "slowest_pole_real": float(np.max(self.poles.real)) if self.poles.size else 0.0,
+            "margins": self.margins, "bandwidth_rad_s": float(self.bandwidth_rad_s),
+            "bandwidth_definition": "|S| rises through -3 dB (Fig. 9 top left)",
+            "bandwidth_full_rad_s": float(self.bandwidth_full_rad_s),
+            "bandwidth_t_rad_s": float(self.bandwidth_t_rad_s), "seconds": float(self.seconds),
+            "starts": int(self.starts), "seed": int(self.loop.synthesis.seed),
+            "refined_channels": list(self.refined),
+            "templates": {"We": [dataclasses.asdict(w) for w in self.loop.We], "Wu": list(self.loop.Wu),
+                          "Wd": list(self.loop.Wd), "Wn": float(self.loop.Wn)},
+        }
+
+
+def _closed_poles(gp: GeneralizedPlant, K: StateSpace) -> np.ndarray:
+    """Poles of plant + controller (the generalized plant's template poles excluded: they are not in the loop)."""
+    return close_loop(gp, K).sys.poles()
+
+
+def design_loop(loop: LoopDefinition, a: np.ndarray, b: np.ndarray, *, refine_tol: float = 0.005,
+                refine_weight: float = 10.0, refine_rounds: int = 2, progress=None,
+                max_time: float | None = None) -> LoopDesign:
+    """Design one loop: full-order reference, structured reduced-order controller, refinement, analysis."""
+    t0 = time.perf_counter()
+    gp = build_generalized_plant(loop, a, b, source=f"loop {loop.name}")
+    channels = [gp.channels[c] for c in CHANNEL_NAMES]  # the criterion: Eq. (12)
+    extra = [gp.channels[c] for c in gp.channels if c not in CHANNEL_NAMES]  # design requirements beyond it
+    full = hinfsyn_full(gp.P, gp.n_meas, gp.n_ctrl, channels=channels)
+    structure = TunableSS(loop.controller.order, gp.n_meas, gp.n_ctrl)
+    opts = SolverOptions(max_iter=loop.synthesis.max_iter, rtol=loop.synthesis.tol, min_decay=loop.synthesis.min_decay,
+                         max_time=max_time)
+    res = hinfstruct(gp.P, structure, channels + extra, n_starts=loop.synthesis.starts, seed=loop.synthesis.seed,
+                     options=opts)
+    if not res.success:
+        raise RuntimeError(f"loop {loop.name}: no stabilising controller of order {loop.controller.order} found")
+    n4 = len(channels)
+
+    def score(K):
+        _, nn, ww = evaluate(gp.P, K, channels + extra)
+        return float(np.max(nn[:n4])), float(np.max(nn)), nn, ww
+
+    best_gamma, best_all, best_norms, best_peaks = score(res.K)
+    best_k, best_theta = res.K, res.theta
+    refined = []
+    # secondary objective: pull the disturbance channel down without raising the criterion (module docstring)
+    i = CHANNEL_NAMES.index("d->z1")
+    for _round in range(refine_rounds):
+        if not best_norms[i] > 0.0:
+            break
+        p2 = _scale_channel(gp, i, refine_weight * best_all / best_norms[i])
+        r2 = hinfstruct(p2, structure, channels + extra, n_starts=3, seed=loop.synthesis.seed + 1 + _round,
+                        theta0=[best_theta], options=opts)
+        if not r2.success:
+            break
+        g2, all2, n2, w2 = score(r2.K)
+        if g2 <= best_gamma * (1.0 + refine_tol) and all2 <= best_all * (1.0 + refine_tol) \
+                and n2[i] < 0.9 * best_norms[i]:
+            best_k, best_theta, best_gamma, best_all, best_norms, best_peaks = r2.K, r2.theta, g2, all2, n2, w2
+            refined.append(f"d->z1 x{refine_weight:g}")
+        else:
+            break
+    K = best_k
+    cl = close_loop(gp, K)
+    cl_full = close_loop(gp, full.K)
+    d = LoopDesign(
+        loop=loop, gp=gp, K=K, K_full=full.K, gamma=float(best_gamma), gamma_full=float(full.max_channel),
+        gamma_joint_full=float(full.gamma), norms=dict(zip(gp.channels, map(float, best_norms))),
+        norms_full=dict(zip(gp.channels, map(float, _full_norms(gp, full.K, channels + extra)))),
+        peak_frequencies=dict(zip(gp.channels, map(float, best_peaks))),
+        poles=cl.sys.poles(), poles_full=cl_full.sys.poles(), margins=loop_margins(gp, K),
+        bandwidth_rad_s=bandwidth(cl), bandwidth_full_rad_s=bandwidth(cl_full), bandwidth_t_rad_s=bandwidth_t(cl),
+        seconds=time.perf_counter() - t0, starts=res.n_starts, refined=refined)
+    if progress is not None:
+        progress(f"{loop.name:10s} order {K.nx} (full {full.K.nx})  gamma {d.gamma:.4f} (full {d.gamma_full:.4f}, "
+                 f"{100 * (d.gamma / d.gamma_full - 1):+.1f} %)  bandwidth {d.bandwidth_rad_s:.3f} rad/s  "
+                 f"{d.seconds:.1f} s")
+    return d
+
+
+def _full_norms(gp: GeneralizedPlant, K: StateSpace, channels) -> np.ndarray:
+    return evaluate(gp.P, K, channels)[1]
+
+
+def _scale_channel(gp: GeneralizedPlant, i: int, scale: float) -> StateSpace:
+    """P with the inputs of channel ``i`` scaled (only valid when no other channel shares them: d and n)."""
+    ins, _ = gp.channels[CHANNEL_NAMES[i]]
+    shared = [c for c in gp.channels if c != CHANNEL_NAMES[i] and set(gp.channels[c][0]) & set(ins)]
+    P = gp.P
+    if shared:
+        # channels sharing inputs (r->z1 and r->z2): scale the outputs instead
+        _, outs = gp.channels[CHANNEL_NAMES[i]]
+        sharing_out = [c for c in gp.channels if c != CHANNEL_NAMES[i] and set(gp.channels[c][1]) & set(outs)]
+        if sharing_out:
+            return P
+        c = P.C.copy()
+        dd = P.D.copy()
+        c[list(outs)] *= scale
+        dd[list(outs)] *= scale
+        return StateSpace(P.A, P.B, c, dd)
+    b = P.B.copy()
+    dd = P.D.copy()
+    b[:, list(ins)] *= scale
+    dd[:, list(ins)] *= scale
+    return StateSpace(P.A, b, P.C, dd)
+
+
+def discretise(K: StateSpace, dt: float) -> tuple[np.ndarray, ...]:
+    """Tustin (bilinear) discretisation ``x[k+1] = A x + B e, u = C x + D e`` at sample time ``dt``."""
+    from scipy.signal import cont2discrete
+
+    if K.nx == 0:
+        return np.zeros((0, 0)), np.zeros((0, K.nu)), np.zeros((K.ny, 0)), K.D.copy()
+    ad, bd, cd, dd, _ = cont2discrete((K.A, K.B, K.C, K.D), dt, method="bilinear")
+    return ad, bd, cd, dd
+
+
+def antiwindup_gain(ad: np.ndarray, cd: np.ndarray) -> np.ndarray:
+    """Observer-form anti-windup gain L (n × n_out) making ``A − L C`` strongly stable (discrete Riccati, dual
+    of LQR with Q = I, R = I); zero where (A, C) is not detectable."""
+    from scipy.linalg import solve_discrete_are
+
+    n, no = ad.shape[0], cd.shape[0]
+    if n == 0:
+        return np.zeros((0, no))
+    try:
+        p = solve_discrete_are(ad.T, cd.T, np.eye(n), np.eye(no))
+        gain = ad @ p @ cd.T @ np.linalg.inv(cd @ p @ cd.T + np.eye(no))
+        if np.max(np.abs(np.linalg.eigvals(ad - gain @ cd))) < 1.0:
+            return gain
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    return np.zeros((n, no))
+
+
+def design_cascade(vehicle: VehicleConfig, loops: dict[str, LoopDefinition] | None = None, *,
+                   progress=None, max_time: float | None = None) -> dict[str, LoopDesign]:
+    """Design the four loops on the hover linearisation of ``vehicle`` (our own model, Eq. 8)."""
+    a, b = linearize(vehicle)
+    loops = loops or default_loops()
+    return {name: design_loop(loops[name], a, b, progress=progress, max_time=max_time) for name in LOOP_ORDER}
+
+
+def write_artifacts(vehicle: VehicleConfig, designs: dict[str, LoopDesign], out_dir: str | Path | None = None,
+                    control_hz: float = 500.0) -> list[Path]:
+    """Write one artifact per loop (continuous, Tustin-discretised at ``control_hz``, anti-windup gain, limits,
+    design record, vehicle hash). Default directory: the shipped defaults inside the package."""
+    folder = CONTROLLERS_DIR if out_dir is None else Path(out_dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    dt = 1.0 / control_hz
+    paths = []
+    for name, d in designs.items():
+        ins, outs = CASCADE_SIGNALS[name]
+        if len(ins) != d.K.nu or len(outs) != d.K.ny:
+            raise ValueError(f"loop {name}: controller has {d.K.nu} inputs / {d.K.ny} outputs, the runtime wires "
+                             f"{len(ins)} / {len(outs)}")
+        disc = discretise(d.K, dt)
+        aw = antiwindup_gain(disc[0], disc[2])
+        lim = d.loop.limits
+        low = lim.low if lim else [-1e9] * len(outs)
+        high = lim.high if lim else [1e9] * len(outs)
+        rec = d.record()
+        rec["antiwindup"] = "observer form, discrete Riccati gain" if np.any(aw) else "none (not detectable)"
+        path = folder / f"{name}.yaml"
+        dump_controller(path, loop=name, vehicle_name=vehicle.name, vehicle_hash=vehicle.hash(),
+                        continuous=(d.K.A, d.K.B, d.K.C, d.K.D), discrete=disc, dt=dt, antiwindup=aw, low=low,
+                        high=high, design=rec)
+        paths.append(path)
+    return paths

@@ -1,0 +1,100 @@
+"""Scenario figures: position vs reference with the disturbances marked (paper Figs. 12, 14), Euler angles and
+their references (Figs. 13, 15), rotor speeds and the cable."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ..model.layout import P_PAY_ON
+
+__all__ = ["plot_scenario"]
+
+
+def _mark(ax, scn, t_end):
+    for d in scn.disturbances:
+        t1 = d.t_start + (d.duration if d.duration is not None else 0.0)
+        if d.duration is None and d.kind != "payload_kick":
+            t1 = t_end
+        if d.kind == "payload_kick":
+            ax.axvline(d.t_start, color="k", lw=0.8, ls="--", alpha=0.6)
+        else:
+            ax.axvspan(d.t_start, t1, color="k", alpha=0.08)
+
+
+def plot_scenario(result, scn, out_dir: str | Path) -> list[Path]:
+    """Save ``<name>_position.png``, ``<name>_attitude.png`` and ``<name>_actuators.png``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    loop = result.loop
+    t = loop.logged("t")[:, 0]
+    pos, ref = loop.logged("pos"), loop.logged("ref_pos")
+    eul, att_ref = np.degrees(loop.logged("euler")), np.degrees(loop.logged("att_ref"))
+    yaw_ref = np.degrees(loop.logged("ref_yaw")[:, 0])
+    paths = []
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for i, (ax, lab) in enumerate(zip(axes, ("x north (m)", "y east (m)", "z down (m)"))):
+        ax.plot(t, pos[:, i], "b-", lw=1.2, label="vehicle")
+        ax.plot(t, ref[:, i], "r--", lw=1.0, label="reference")
+        _mark(ax, scn, t[-1])
+        ax.set_ylabel(lab)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, loc="best")
+    axes[0].set_title(f"{scn.name}: position (disturbances shaded, payload kicks dashed) — {result.status.value}",
+                      fontsize=10)
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    p = out / f"{scn.name}_position.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    refs = (att_ref[:, 0], att_ref[:, 1], yaw_ref)
+    for i, (ax, lab) in enumerate(zip(axes, ("roll φ (deg)", "pitch θ (deg)", "yaw ψ (deg)"))):
+        ax.plot(t, eul[:, i], "b-", lw=1.2, label="vehicle")
+        ax.plot(t, refs[i], "r--", lw=1.0, label="reference")
+        _mark(ax, scn, t[-1])
+        ax.set_ylabel(lab)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"{scn.name}: attitude — the vehicle banks only when the lateral force is not enough",
+                      fontsize=10)
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    p = out / f"{scn.name}_attitude.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    axes[0].plot(t, loop.logged("rotor_speed"), lw=0.8)
+    axes[0].axhline(loop.vehicle.rotors.omega_max, color="k", ls=":")
+    axes[0].set_ylabel("rotor speed (rad/s)")
+    w = loop.logged("wrench")
+    axes[1].plot(t, w[:, 0], label="F_x")
+    axes[1].plot(t, w[:, 1], label="F_y")
+    axes[1].plot(t, loop.logged("dist_force")[:, 0], "k:", label="dist x")
+    axes[1].plot(t, loop.logged("dist_force")[:, 1], "k--", label="dist y")
+    axes[1].set_ylabel("lateral force (N)")
+    axes[1].legend(fontsize=7, ncol=4)
+    if loop.p[P_PAY_ON]:
+        axes[2].plot(t, loop.logged("tension")[:, 0], label="cable tension (N)")
+        q = loop.logged("cable_q")
+        axes[2].plot(t, np.degrees(np.arccos(np.clip(q[:, 2], -1, 1))), label="cable angle (deg)")
+        axes[2].legend(fontsize=8)
+    else:
+        axes[2].plot(t, loop.logged("n_sat")[:, 0], label="rotors at a bound")
+        axes[2].legend(fontsize=8)
+    for ax in axes:
+        _mark(ax, scn, t[-1])
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    p = out / f"{scn.name}_actuators.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+    return paths

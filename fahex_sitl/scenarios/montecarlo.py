@@ -1,0 +1,107 @@
+"""Monte Carlo of a scenario over the parameters the μ-analysis treats as uncertain (paper Sect. 4.3): m, I_xx,
+I_yy, I_zz and the six motor time constants, each drawn uniformly within ±spread of its nominal value. The
+controllers and the allocation keep their nominal model; only the simulated vehicle changes."""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .runner import ExitStatus, Perturbation, run_scenario
+from .spec import load_scenario
+
+__all__ = ["MonteCarloResult", "draw_perturbations", "monte_carlo", "plot_monte_carlo"]
+
+METRICS = ("rms_pos_error", "max_pos_error", "max_tilt_deg", "saturated_time", "max_recovery_time")
+
+
+def draw_perturbations(n: int, spread: float, seed: int) -> list[Perturbation]:
+    """``n`` reproducible draws: 10 independent uniform factors in [1 − spread, 1 + spread]."""
+    rng = np.random.default_rng(seed)
+    f = rng.uniform(1.0 - spread, 1.0 + spread, size=(n, 10))
+    return [Perturbation(mass_scale=float(r[0]), inertia_scale=tuple(map(float, r[1:4])),
+                         time_constant_scale=tuple(map(float, r[4:10]))) for r in f]
+
+
+def _one(args) -> dict:
+    path, pert = args
+    scn = load_scenario(path)
+    res = run_scenario(scn, Path(path).parent, perturbation=pert)
+    m = {k: res.metrics.get(k) for k in METRICS}
+    return {"status": res.status.value, "passed": res.passed, "failures": res.failures, **m,
+            "factors": [pert.mass_scale, *pert.inertia_scale, *pert.time_constant_scale]}
+
+
+@dataclass
+class MonteCarloResult:
+    name: str
+    runs: list[dict]
+    spread: float
+    seconds: float
+
+    def summary(self) -> dict:
+        stable = [r for r in self.runs if r["status"] not in (ExitStatus.DIVERGED.value, ExitStatus.CRASHED.value)]
+        out = {"name": self.name, "draws": len(self.runs), "stable": len(stable),
+               "passed": sum(r["passed"] for r in self.runs), "spread": self.spread, "seconds": self.seconds,
+               "metrics": {}}
+        for k in METRICS:
+            vals = np.array([r[k] for r in self.runs if r[k] is not None], dtype=float)
+            if vals.size:
+                out["metrics"][k] = {"min": float(vals.min()), "median": float(np.median(vals)),
+                                     "p95": float(np.percentile(vals, 95)), "max": float(vals.max())}
+        worst = max(self.runs, key=lambda r: r["max_pos_error"] if r["max_pos_error"] is not None else np.inf)
+        out["worst_draw"] = {"factors": worst["factors"], "max_pos_error": worst["max_pos_error"],
+                             "status": worst["status"]}
+        return out
+
+
+def monte_carlo(path: str | Path, draws: int = 200, spread: float = 0.2, seed: int = 0,
+                workers: int | None = None) -> MonteCarloResult:
+    """Run ``draws`` perturbed copies of the scenario at ``path`` (in parallel processes)."""
+    t0 = time.perf_counter()
+    perts = draw_perturbations(draws, spread, seed)
+    jobs = [(str(path), p) for p in perts]
+    workers = workers or min(2, os.cpu_count() or 1)
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            runs = list(ex.map(_one, jobs, chunksize=4))
+    else:
+        runs = [_one(j) for j in jobs]
+    return MonteCarloResult(load_scenario(path).name, runs, spread, time.perf_counter() - t0)
+
+
+def plot_monte_carlo(mc: MonteCarloResult, out_dir: str | Path) -> Path:
+    """Histograms of the metrics and the worst position error against the mass and yaw-inertia factors."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
+    for ax, k in zip(axes.ravel(), METRICS):
+        vals = np.array([r[k] for r in mc.runs if r[k] is not None], dtype=float)
+        ax.hist(vals, bins=30, color="tab:blue", alpha=0.8)
+        ax.set_title(k, fontsize=9)
+        ax.grid(True, alpha=0.3)
+    ax = axes.ravel()[-1]
+    f = np.array([r["factors"] for r in mc.runs])
+    e = np.array([r["max_pos_error"] or 0.0 for r in mc.runs])
+    sc = ax.scatter(f[:, 0], f[:, 3], c=e, cmap="viridis", s=12)
+    fig.colorbar(sc, ax=ax, label="max position error (m)")
+    ax.set_xlabel("mass factor")
+    ax.set_ylabel("I_zz factor")
+    s = mc.summary()
+    fig.suptitle(f"Monte Carlo {mc.name}: {s['draws']} draws, ±{100 * mc.spread:.0f} % on m, I, motor τ — "
+                 f"{s['stable']} stable, {s['passed']} passed", fontsize=11)
+    fig.tight_layout()
+    p = out / f"montecarlo_{mc.name}.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
