@@ -28,7 +28,7 @@ disturbances:
 recovery_band: 0.15
 pass:
   end: [completed]
-  max_pos_error: 0.6
+  max_pos_error: 0.8
   max_tilt_deg: 25.0
   min_tilt_deg: 3.0
-  max_recovery_time: 15.0
+  max_recovery_time: 10.0

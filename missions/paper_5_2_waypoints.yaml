@@ -20,7 +20,7 @@ disturbances:
   - {kind: force, axis: x, value: -1.6, t_start: 55.0, duration: 3.0}
 recovery_band: 0.15
 metrics_after: 0.0
-# thresholds from what we measured (nominal: 0.45 m peak error, 0.056 m RMS, tilt 19 deg, recovery 3.5 s; over 200
+# thresholds from what we measured (nominal: 0.55 m peak error, 0.061 m RMS, tilt 20.6 deg, recovery 2.4 s; over 200
 # Monte Carlo draws at +-20 %: at most 0.56 m, 0.063 m, 24 deg, 3.5 s), with margin
 pass:
   end: [completed]

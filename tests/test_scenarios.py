@@ -35,7 +35,7 @@ def waypoints():
 
 
 def test_sect_5_1_hover_with_payload_recovers(hover_payload):
-    # thresholds in the scenario file, from what we measured: peak error 0.50 m, tilt 19.8 deg, recovery <= 11.9 s
+    # thresholds in the scenario file, from what we measured: peak error 0.56 m, tilt 21.0 deg, recovery <= 5.6 s
     r = hover_payload
     assert r.status is ExitStatus.COMPLETED
     assert r.passed, r.failures
@@ -61,7 +61,7 @@ def test_sect_5_1_level_when_the_force_suffices_banks_when_not(hover_payload):
 
 
 def test_sect_5_2_waypoints_with_noise_and_disturbances(waypoints):
-    # thresholds in the scenario file (measured: 0.48 m peak, 0.056 m RMS, 19.4 deg, recovery 3.5 s)
+    # thresholds in the scenario file (measured: 0.55 m peak, 0.061 m RMS, 20.6 deg, recovery 2.4 s)
     r = waypoints
     assert r.status is ExitStatus.COMPLETED and r.passed, r.failures
     assert r.metrics["waypoints_reached"] == 4
@@ -82,18 +82,18 @@ def test_hover_rejects_a_lateral_step_level():
 
 
 def test_hover_banks_against_a_lateral_step_beyond_the_force_limit():
-    # 2 N persistent, beyond the 1 N the force-first split gives the lateral force: the vehicle banks and stays
-    # bounded. Measured: it does not settle — a limit cycle of 5-24 deg roll, errors up to 0.64 m (open issue: the
-    # Table 2 guidance is only ~2x slower than the attitude loop it then drives)
-    loop = ClosedLoop(V, state=hover_state(V, (0.0, 0.0, -5.0)), log_capacity=20000)
+    # 2 N persistent, beyond the lateral force the split keeps when banking (0.7 x 1 N): the vehicle banks, the
+    # tilt carrying the rest, asin((2.0 - 0.7) / (m g)) = 11.5 deg (measured 11.1), and the step is taken out
+    loop = ClosedLoop(V, state=hover_state(V, (0.0, 0.0, -5.0)), log_capacity=25000)
     loop.arm()
     loop.add_disturbance(2.0, 1e9, DIST_FORCE, 1, 2.0)
-    loop.advance(30.0)
+    loop.advance(40.0)
     t = loop.logged("t")[:, 0]
     err = np.linalg.norm(loop.logged("pos") - loop.logged("ref_pos"), axis=1)
+    late = t > 25.0
     assert not loop.diverged
-    assert err.max() < 1.0
-    assert tilt_deg(loop)[t > 5.0].mean() > 3.0
+    assert err.max() < 1.0 and err[late].max() < 0.02
+    assert tilt_deg(loop)[late].mean() == pytest.approx(math.degrees(math.asin(1.3 / V.weight)), abs=1.0)
 
 
 def test_attitude_held_independently_of_position():

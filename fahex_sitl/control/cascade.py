@@ -12,10 +12,15 @@ What is added to the paper, and why
 - **Heading frame.** Guidance errors and velocities are rotated by −ψ, so the controller designed at ψ = 0 works
   at any heading (its outputs are body-frame forces and roll/pitch references).
 - **Force-first lateral split** (``C_LATERAL = 0``, default). The linear guidance plant (Eq. 14) sees the lateral
-  acceleration ``a = F/m + g [−θ, φ]``; the split keeps that total and gives it to the lateral force up to
-  ``C_FLAT_LIMIT`` (inside the attainable set), banking only for the excess — "use mainly lateral forces before
-  starting to bank" (Sect. 1.2), with the vehicle level whenever the force suffices. ``C_LATERAL = 1`` uses the
-  controller's outputs as they are (the paper's literal scheme).
+  acceleration ``a = F/m + g [−θ, φ]``; the split takes that net demand (from the raw outputs: clipping the four
+  outputs one by one would break their balance) and gives it to the lateral force up to ``C_FLAT_LIMIT`` (inside the
+  attainable set) — "use mainly lateral forces before starting to bank" (Sect. 1.2), the vehicle level whenever the
+  force suffices. Beyond it the vehicle banks for the excess. Three measures keep the banked regime well damped,
+  where the guidance's force-channel gain would otherwise reach the slower attitude loop: the tilt is low-passed
+  (``C_TILT_TC``), once banked the force keeps only ``C_FLAT_SHARE`` of the limit in steady state (the rest is
+  headroom for transients, with hysteresis back to level), and the guidance state is held while the demand cannot be
+  met (conditional integration). ``C_LATERAL = 1`` uses the controller's outputs as they are (the paper's literal
+  scheme, each output clipped).
 - **Independent attitude** (``C_ATT_OVR = 1``): roll and pitch follow the commanded values while the same total
   lateral acceleration is produced by force alone (within ``C_FLAT_LIMIT``) — only a fully actuated vehicle can.
 - **Tilt compensation** of the hover thrust: ``F_z = −m g / (cos φ cos θ) + δF_z``.
@@ -43,7 +48,7 @@ _C_ARMED, _C_LATERAL, _C_FLAT_LIMIT, _C_MAX_TILT = CL.C_ARMED, CL.C_LATERAL, CL.
 _C_MODE_YAW, _C_YAWRATE, _C_RESET_REF = CL.C_MODE_YAW, CL.C_YAWRATE, CL.C_RESET_REF
 _S_REF_POS, _S_REF_VEL, _S_REF_YAW, _S_X, _MAXO, _S_F = (CL.S_REF_POS, CL.S_REF_VEL, CL.S_REF_YAW, CL.S_X,
                                                         CL.MAX_ORDER, CL.S_F)
-_S_TILT, _C_TILT_TC = CL.S_TILT, CL.C_TILT_TC
+_S_TILT, _C_TILT_TC, _C_FLAT_SHARE = CL.S_TILT, CL.C_TILT_TC, CL.C_FLAT_SHARE
 
 
 def pack_controller(A, B, C, D, L, low, high) -> np.ndarray:
@@ -303,10 +308,14 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
         else:
             fx, fy = mass * ax, mass * ay
             fn = math.sqrt(fx * fx + fy * fy)
-            if fn <= flat:
+            # level up to the flat limit; once banked, the force keeps only a share of it in steady state and the
+            # rest is headroom for transients (hysteresis: the vehicle levels again below that share)
+            banked = abs(cst[_S_TILT]) + abs(cst[_S_TILT + 1]) > 1e-4
+            share = flat * cmd[_C_FLAT_SHARE] if banked else flat
+            if fn <= share:
                 phi_t, theta_t = 0.0, 0.0
             else:
-                kx, ky = fx * flat / fn, fy * flat / fn
+                kx, ky = fx * share / fn, fy * share / fn
                 theta_t = min(max(-(ax - kx / mass) / g, -tilt_max), tilt_max)
                 phi_t = min(max((ay - ky / mass) / g, -tilt_max), tilt_max)
             # the tilt that carries the excess is low-passed: the guidance was designed for an instantaneous

@@ -24,7 +24,8 @@ C_MODE_YAW = 21      # 0 heading, 1 yaw rate
 C_YAWRATE = 22       # rad/s, used in yaw-rate mode
 C_RESET_REF = 23     # 1: snap the reference to the measured state on the next tick (then cleared)
 C_TILT_TC = 24       # s, time constant of the tilt the force-first split commands (0: none)
-N_CMD = 25
+C_FLAT_SHARE = 25    # share of C_FLAT_LIMIT the force keeps in steady banking (the rest is transient headroom)
+N_CMD = 26
 
 # ---- cascade memory --------------------------------------------------------------------------------------------------
 S_REF_POS = 0        # 0..2 reference position NED (m)

@@ -76,7 +76,7 @@ def build_closed_loop(scn: Scenario, base_dir: str | Path = ".", *, vehicle: Veh
     c = scn.cascade
     opts = EngineOptions(physics_hz=scn.rates.physics_hz, control_hz=scn.rates.control_hz,
                          lateral_mode=c.lateral_mode, flat_limit=c.flat_limit, max_tilt_deg=c.max_tilt_deg,
-                         tilt_time_constant=c.tilt_time_constant,
+                         tilt_time_constant=c.tilt_time_constant, flat_share=c.flat_share,
                          max_speed_h=c.max_speed_h, max_speed_up=c.max_speed_up, max_speed_down=c.max_speed_down,
                          max_accel=c.max_accel)
     ctrl = load_cascade(_resolve(base, scn.controllers), vehicle_hash=v.hash(), dt=1.0 / opts.control_hz)

@@ -42,7 +42,9 @@ class Rates:
 class CascadeSettings:
     lateral_mode: str = spec("force_first", choices=("force_first", "paper"))
     flat_limit: float = spec(1.0, unit="N", min=0.0)
-    tilt_time_constant: float = spec(0.25, unit="s", min=0.0, doc="low-pass on the tilt of the force-first split")
+    tilt_time_constant: float = spec(0.5, unit="s", min=0.0, doc="low-pass on the tilt of the force-first split")
+    flat_share: float = spec(0.7, min=0.0, min_exclusive=True, max=1.0,
+                             doc="share of flat_limit the force keeps when banking (the rest: transient headroom)")
     max_tilt_deg: float = spec(30.0, unit="deg", min=0.0, max=80.0)
     max_speed_h: float = spec(5.0, unit="m/s", min=0.0, min_exclusive=True)
     max_speed_up: float = spec(2.0, unit="m/s", min=0.0, min_exclusive=True)

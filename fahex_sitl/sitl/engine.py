@@ -168,7 +168,8 @@ class EngineOptions:
     control_hz: float = 500.0
     lateral_mode: str = "force_first"     # or "paper"
     flat_limit: float = 1.0               # N, lateral force before banking (hover set is 1.19 N in any direction)
-    tilt_time_constant: float = 0.25      # s, low-pass on the tilt that carries the lateral excess
+    tilt_time_constant: float = 0.5       # s, low-pass on the tilt that carries the lateral excess
+    flat_share: float = 0.7               # share of flat_limit kept by the force when banking
     max_tilt_deg: float = 30.0
     max_speed_h: float = 5.0
     max_speed_up: float = 2.0
@@ -250,6 +251,7 @@ class ClosedLoop:
         self.cmd[CL.C_MAX_TILT] = math.radians(options.max_tilt_deg)
         self.cmd[CL.C_RESET_REF] = 1.0  # the reference starts where the vehicle is
         self.cmd[CL.C_TILT_TC] = options.tilt_time_constant
+        self.cmd[CL.C_FLAT_SHARE] = options.flat_share
         # disturbances, wind, sensors
         self.base = np.zeros(L.N_DIST)
         self.table = np.zeros((0, 5))
