@@ -14,8 +14,7 @@ import pytest
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
-from fahex_sitl.control import layout as CL  # noqa: E402
-from fahex_sitl.control.artifact import ControllerArtifact, load_cascade  # noqa: E402
+from fahex_sitl.control.artifact import load_cascade  # noqa: E402
 from fahex_sitl.logging.rerun_log import (  # noqa: E402
     THRUST_SCALE, TIMELINE, LiveRecorder, body_model, default_stride, quat_nb_from_euler, rerun_quaternion,
     write_recording,
@@ -28,42 +27,11 @@ from fahex_sitl.sitl.engine import DIST_FORCE, ClosedLoop, EngineOptions  # noqa
 FLIGHT_S = 4.0
 
 
-def _static_controllers(vehicle) -> dict[str, ControllerArtifact]:
-    """Static PD controllers, good enough to fly (used only when no controller artifacts ship yet)."""
-    m, z = vehicle.mass, np.zeros
-
-    def static(loop, ins, outs, d, low, high):
-        d = np.atleast_2d(d)
-        return ControllerArtifact(loop, ins, outs, vehicle.hash(), 0.002, z((0, 0)), z((0, len(ins))),
-                                  z((len(outs), 0)), d, z((0, len(outs))), np.array(low, float),
-                                  np.array(high, float), z((0, 0)), z((0, len(ins))), z((len(outs), 0)), d)
-
-    return {
-        "thrust": static("thrust", ("e_z", "vz"), ("Fz",), [[m * 2.0, -m * 2.5]], [-6.5], [5.5]),
-        "guidance": static("guidance", ("e_x", "e_y", "vx", "vy"), ("Fx", "Fy", "phi", "theta"),
-                           [[m, 0, -1.8 * m, 0], [0, m, 0, -1.8 * m], [0, .02, 0, -.03], [-.02, 0, .03, 0]],
-                           [-1.1, -1.1, -.5, -.5], [1.1, 1.1, .5, .5]),
-        "rollpitch": static("rollpitch", ("e_phi", "e_theta", "p", "q"), ("tau_phi", "tau_theta"),
-                            [[0.0411 * 25, 0, -0.0411 * 8, 0], [0, 0.0478 * 25, 0, -0.0478 * 8]],
-                            [-.42, -.36], [.42, .36]),
-        "yaw": static("yaw", ("e_psi", "r"), ("tau_psi",), [[0.0599 * 9, -0.0599 * 5]], [-.9], [.9]),
-    }
-
-
-def _controllers(vehicle) -> dict[str, ControllerArtifact]:
-    """The shipped cascade when it loads, else the static PD stand-in."""
-    try:
-        return load_cascade(vehicle_hash=vehicle.hash(), dt=0.002)
-    except Exception:  # noqa: BLE001 - artifacts may not exist yet; any load failure means "use the stand-in"
-        return _static_controllers(vehicle)
-
-
 def _fly(seconds: float, *, payload: bool) -> ClosedLoop:
     v = default_vehicle()
-    cl = ClosedLoop(v, _controllers(v), EngineOptions(), log_capacity=int(seconds * 500) + 10,
+    cl = ClosedLoop(v, load_cascade(vehicle_hash=v.hash(), dt=0.002), EngineOptions(), log_capacity=int(seconds * 500) + 10,
                     state=hover_state(v, (0, 0, -5)), payload=payload,
                     winch=WinchProfile(0.1, 2.0, 1.0, 2.0) if payload else None)
-    cl.cmd[CL.C_RESET_REF] = 1.0          # the reference starts where the vehicle is, not at the origin
     cl.arm()
     cl.goto((4, 2, -6), 0.5)
     cl.add_disturbance(2.5, 3.0, DIST_FORCE, 1, 0.5)
@@ -179,7 +147,7 @@ def test_no_payload_no_payload_entities(tmp_path: Path) -> None:
 
 def test_empty_log_and_bad_stride_rejected(flight: ClosedLoop, tmp_path: Path) -> None:
     v = default_vehicle()
-    empty = ClosedLoop(v, _controllers(v), log_capacity=10)
+    empty = ClosedLoop(v, load_cascade(vehicle_hash=v.hash(), dt=0.002), log_capacity=10)
     with pytest.raises(ValueError, match="no log rows"):
         write_recording(empty, tmp_path / "x.rrd")
     with pytest.raises(ValueError, match="stride"):
