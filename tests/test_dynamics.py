@@ -226,3 +226,21 @@ def test_sensor_noise_is_seeded_and_has_the_configured_spread():
     sd = a.std(axis=0)
     assert np.allclose(sd[0:3], 0.02, rtol=0.05) and np.allclose(sd[6:9], 0.002, rtol=0.05)
     assert np.allclose(a.mean(axis=0)[0:3], y[0:3], atol=0.002)
+
+
+def test_wind_mean_gusts_and_turbulence():
+    from fahex_sitl.model.wind import Gust, WindConfig, WindModel
+
+    # 5 m/s from the north blows toward the south (-x NED), as ArduPilot's SIM_WIND_DIR
+    calm = WindModel(WindConfig(speed=5.0, direction_deg=0.0), np.random.default_rng(0))
+    assert np.allclose(calm.step(0.0), [-5.0, 0.0, 0.0])
+    # a (1 - cos) gust peaks at half its duration and is zero outside it
+    g = WindModel(WindConfig(gusts=(Gust(2.0, 1.0, (0.0, 3.0, 0.0)),)), np.random.default_rng(0))
+    assert np.allclose(g.step(1.9), 0.0) and np.allclose(g.step(2.5), [0.0, 3.0, 0.0])
+    # Gauss-Markov turbulence has the configured standard deviation and is reproducible by seed
+    def series(seed):
+        w = WindModel(WindConfig(turbulence=1.5, turbulence_time=0.5), np.random.default_rng(seed))
+        return np.array([w.step(k * 0.01).copy() for k in range(60000)])
+    a, b = series(3), series(3)
+    assert np.array_equal(a, b)
+    assert np.allclose(a[5000:].std(axis=0), 1.5, rtol=0.1)
