@@ -57,7 +57,7 @@ def bench_design() -> dict:
     return out
 
 
-def run_benchmarks(quick: bool = False, design: bool = False) -> dict:
+def run_benchmarks(quick: bool = False, design: bool = False, sitl: bool = True) -> dict:
     """All benchmark figures as one flat mapping."""
     steps = 20_000 if quick else 200_000
     out = {}
@@ -67,6 +67,10 @@ def run_benchmarks(quick: bool = False, design: bool = False) -> dict:
     r = bench_rk4(payload=True, steps=steps)
     out["rk4_payload_us_per_step"] = r["rk4_us_per_step"]
     out.update(bench_closed_loop(seconds=20.0 if quick else 120.0))
+    if sitl:
+        from .bench_sitl import run_sitl_benchmarks
+
+        out.update(run_sitl_benchmarks(quick=quick))
     if design:
         out.update(bench_design())
     return out

@@ -1,6 +1,6 @@
 """``fahex-sitl``: the one command-line entry point.
 
-Subcommands: ``design`` (H∞ designs and artifacts), ``scenario`` and ``montecarlo``
+Subcommands: ``run`` (the SITL), ``design`` (H∞ designs and artifacts), ``scenario`` and ``montecarlo``
 (closed-loop runs), ``openloop`` (Sect. 4.1 linear vs nonlinear step), ``attainable`` (Figs. 7–8), ``bench``.
 Commands that produce figures also take ``--json`` and then print one JSON object on stdout.
 A user's mistake (bad YAML, missing file) prints one line ``error: …`` on stderr and exits with status 2.
@@ -114,7 +114,7 @@ def cmd_design(args: argparse.Namespace) -> int:
 
     from .design.analysis import cascade_modes
     from .design.cascade_design import design_cascade, write_artifacts
-    from .design.loops import LOOP_ORDER, load_loop, LOOPS_DIR
+    from .design.loops import LOOP_ORDER, load_loop
     from .control.artifact import CONTROLLERS_DIR, load_cascade
 
     v = _vehicle(args)
@@ -231,7 +231,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """Speed figures (DESIGN.md §6)."""
     from .bench import run_benchmarks
 
-    data = run_benchmarks(quick=args.quick, design=args.design)
+    data = run_benchmarks(quick=args.quick, design=args.design, sitl=not args.no_sitl)
     lines = [f"{k:32s} {v:10.3f}" for k, v in data.items()]
     _emit(args, data, "\n".join(lines))
     return 0
@@ -289,7 +289,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     p.add_argument("--design", action="store_true", help="also time the whole cascade design")
+    p.add_argument("--no-sitl", action="store_true", help="skip the MAVLink/UDP benchmarks of the SITL daemon")
     p.set_defaults(func=cmd_bench)
+    from .sitl.daemon import add_run_parser
+
+    add_run_parser(sub)
     return parser
 
 

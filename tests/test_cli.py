@@ -29,5 +29,5 @@ def test_openloop_json_and_figures(tmp_path):
 
 
 def test_bench_prints_rk4_figure():
-    data = json.loads(run_cli("bench", "--quick", "--json"))
+    data = json.loads(run_cli("bench", "--quick", "--json", "--no-sitl"))
     assert data["rk4_us_per_step"] > 0

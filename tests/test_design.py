@@ -6,7 +6,6 @@ Paper references: Sect. 3.2-3.3 (orders 1, 2, 3 vs full 3, 6, 9), Sect. 4.2 and 
 
 import dataclasses
 import json
-import math
 
 import numpy as np
 import pytest

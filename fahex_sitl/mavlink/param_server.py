@@ -447,7 +447,6 @@ class ParamServer:
         if name not in self.store:
             return [_statustext(f"Unknown parameter {name}")]
         index = self.store.index(name)
-        spec = self.store.spec(index)
         ptype = int(msg.param_type)
         try:
             value = decode_param_value(float(msg.param_value), ptype)

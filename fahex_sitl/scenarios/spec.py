@@ -49,7 +49,7 @@ class CascadeSettings:
     max_speed_h: float = spec(5.0, unit="m/s", min=0.0, min_exclusive=True)
     max_speed_up: float = spec(2.0, unit="m/s", min=0.0, min_exclusive=True)
     max_speed_down: float = spec(1.0, unit="m/s", min=0.0, min_exclusive=True)
-    max_accel: float = spec(2.0, unit="m/s^2", min=0.0, min_exclusive=True)
+    max_accel: float = spec(1.0, unit="m/s^2", min=0.0, min_exclusive=True)
 
 
 @dataclass(frozen=True)

@@ -174,7 +174,7 @@ class EngineOptions:
     max_speed_h: float = 5.0
     max_speed_up: float = 2.0
     max_speed_down: float = 1.0
-    max_accel: float = 2.0
+    max_accel: float = 1.0               # m/s^2: m a stays inside the lateral force, so manoeuvres fly level
     max_yaw_rate_deg: float = 60.0
     priority: tuple[float, ...] = DEFAULT_PRIORITY
     gamma: float = DEFAULT_GAMMA

@@ -1,0 +1,528 @@
+"""``fahex-sitl run``: the SITL daemon — the only module that owns sockets (STYLE.md habit 7).
+
+One process = one vehicle: the closed loop (physics 1 kHz, cascade 500 Hz), the :class:`~.vehicle_logic.Autopilot`
+and the :class:`~.mavlink_vehicle.MavlinkVehicle` protocol state machine, served on UDP links.
+
+Links (PX4 SITL conventions, ``px4-rc.mavlink``; instance N shifts every port by N and uses sysid N + 1)
+    - **GCS link**: local port 18570+N, sends to 127.0.0.1:14550 (QGroundControl, MAVProxy, pymavlink ``udpin``).
+    - **API link**: local port 14580+N, sends to 127.0.0.1:14540+N (MAVSDK, MAVROS).
+    - ``--listen [HOST:]PORT``: server mode: bind PORT and answer whoever talks (clients use ``udpout:``/``udpout://``).
+    - ``--out HOST:PORT``: an extra link from an ephemeral local port to HOST:PORT.
+    Every link sends to its fixed remote (if any) and to the peers heard on it (the last 8, each kept for 120 s of
+    silence), from one socket, so replies come from the port clients learnt. Each link has its own telemetry
+    schedule and parameter stream.
+The loop
+    Poll every socket (non-blocking), handle what arrived at once, advance the closed loop by one chunk of 4–20 ms
+    of simulated time when the :class:`~.clock.Pacer` says it is due (``--speedup N``: N × wall clock, ArduPilot's
+    sleep-debt pacing; ``--speedup 0``: as fast as possible), run the autopilot, send what is due, then sleep in
+    ``select`` until the next chunk or telemetry message is due or a datagram arrives. All MAVLink timing is on the
+    wall clock (:class:`~.clock.BootClock`); physics rates never change.
+Robustness
+    A datagram is parsed on its own (MAVLink over UDP carries whole frames: a partial frame at its end is dropped
+    rather than allowed to swallow the next datagram); bad CRCs, garbage and unknown message ids are counted and
+    dropped; an exception while handling one message is printed and counted, never fatal.
+Logs
+    ``--tlog PATH``: every packet sent and received, MAVProxy's format (8-byte big-endian µs Unix time, then the raw
+    packet), flushed after every loop iteration so that a killed process leaves a readable file (pymavlink
+    ``mavutil.mavlink_connection(PATH)``, ``mavlogdump.py``).
+Stopping
+    SIGINT/SIGTERM or ``--duration S`` (wall seconds) end the loop cleanly: logs closed, a summary line on stderr
+    (``--stats-json PATH`` writes it as JSON). A numerically diverged simulation ends the run too (reason
+    "diverged", exit status 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import select
+import signal
+import socket
+import struct
+import sys
+import traceback
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..config import ConfigError
+from .clock import BootClock, Pacer, chunk_ticks
+from .geo import DEFAULT_HOME, GeoPoint, LocalFrame, parse_home
+
+# numpy is light; pymavlink, numba and the engine are imported when a daemon is built, so that registering the
+# ``run`` sub-command costs the other commands nothing.
+
+__all__ = ["LinkConfig", "DaemonConfig", "UdpLink", "TlogWriter", "SitlDaemon", "add_run_parser", "cmd_run",
+           "parse_hostport", "GCS_LOCAL_BASE", "GCS_REMOTE", "API_LOCAL_BASE", "API_REMOTE_BASE"]
+
+GCS_LOCAL_BASE, GCS_REMOTE = 18570, 14550
+API_LOCAL_BASE, API_REMOTE_BASE = 14580, 14540
+MAX_PEERS = 8
+PEER_TIMEOUT_S = 120.0
+_MAX_SLEEP_S = 0.02
+
+
+def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
+    """``HOST:PORT`` or ``PORT`` → (host, port)."""
+    s = str(text).strip()
+    host, _, port = s.rpartition(":")
+    host = host or default_host
+    try:
+        p = int(port)
+    except ValueError:
+        raise ValueError(f"expected HOST:PORT or PORT, got {text!r}") from None
+    if not 0 <= p <= 65535:
+        raise ValueError(f"port {p} out of range")
+    return host, p
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """A UDP link: local address to bind, and the fixed remote it sends to (None: only peers that talk)."""
+
+    name: str
+    bind: tuple[str, int]
+    remote: tuple[str, int] | None = None
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    """Everything ``fahex-sitl run`` needs (built by :func:`config_from_args`)."""
+
+    links: tuple[LinkConfig, ...]
+    instance: int = 0
+    speedup: float = 1.0
+    home: GeoPoint = DEFAULT_HOME
+    vehicle: Path | None = None
+    controllers: Path | None = None
+    mission: Path | None = None
+    tlog: Path | None = None
+    duration_s: float | None = None
+    params: tuple[tuple[str, float], ...] = ()
+    seed: int = 0
+    stats_json: Path | None = None
+    quiet: bool = False
+
+    @property
+    def sysid(self) -> int:
+        return self.instance + 1
+
+
+class TlogWriter:
+    """MAVProxy ``.tlog``: for every packet, 8-byte big-endian µs Unix timestamp then the raw bytes."""
+
+    def __init__(self, path: Path, unix_usec):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(self.path, "wb")
+        self._unix_usec = unix_usec
+        self.packets = 0
+
+    def write(self, buf: bytes) -> None:
+        self._f.write(struct.pack(">Q", self._unix_usec()) + bytes(buf))
+        self.packets += 1
+
+    def flush(self) -> None:
+        self._f.flush()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.flush()
+            self._f.close()
+
+
+class UdpLink:
+    """One UDP socket serving one link: receive from anyone, send to the fixed remote and the recent peers."""
+
+    def __init__(self, index: int, cfg: LinkConfig, sysid: int, compid: int = 1):
+        self.index = index
+        self.cfg = cfg
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setblocking(False)
+        try:
+            self.sock.bind(cfg.bind)
+        except OSError as err:
+            self.sock.close()
+            raise ConfigError(f"link {cfg.name}", "bind", f"cannot bind UDP {cfg.bind[0]}:{cfg.bind[1]}: "
+                                                          f"{err.strerror or err}") from None
+        self.local = self.sock.getsockname()
+        self.remote = None
+        if cfg.remote is not None:
+            self.remote = (socket.gethostbyname(cfg.remote[0]), cfg.remote[1])
+        self.peers: dict[tuple[str, int], float] = {}
+        from pymavlink.dialects.v20 import common as mavlink
+
+        self._header_len = mavlink.HEADER_LEN_V1 + 2
+        self.tx = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.rx = mavlink.MAVLink(None)
+        self.rx.robust_parsing = True
+        self.counters: Counter = Counter()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def receive(self, now: float, limit: int = 256) -> list[tuple[tuple[str, int], bytes]]:
+        """Datagrams waiting on the socket (at most ``limit``); their senders become peers."""
+        out = []
+        for _ in range(limit):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except ConnectionRefusedError:      # ICMP port unreachable from an earlier send: nobody listens there
+                self.counters["icmp_refused"] += 1
+                continue
+            except OSError:
+                self.counters["recv_errors"] += 1
+                break
+            if addr != self.remote:
+                self.peers[addr] = now
+                if len(self.peers) > MAX_PEERS:
+                    del self.peers[min(self.peers, key=self.peers.get)]
+            out.append((addr, data))
+        return out
+
+    def parse(self, data: bytes) -> list[Any]:
+        """MAVLink messages in one datagram (bad data and unknown ids are returned as such, to be counted)."""
+        rx = self.rx
+        rx.buf = bytearray()
+        rx.buf_index = 0
+        rx.expected_length = self._header_len
+        rx.have_prefix_error = False
+        try:
+            msgs = rx.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - a parser exception on hostile bytes must not stop the vehicle
+            self.counters["parse_exceptions"] += 1
+            msgs = []
+        if rx.buf_len() > 0:
+            self.counters["truncated"] += 1
+        return msgs
+
+    def targets(self, now: float) -> list[tuple[str, int]]:
+        for addr in [a for a, t in self.peers.items() if now - t > PEER_TIMEOUT_S]:
+            del self.peers[addr]
+        out = [self.remote] if self.remote is not None else []
+        out += [a for a in self.peers if a != self.remote]
+        return out
+
+    def pack(self, msg: Any) -> bytes:
+        buf = msg.pack(self.tx)
+        self.tx.seq = (self.tx.seq + 1) % 256
+        return bytes(buf)
+
+    def send(self, buf: bytes, targets: list[tuple[str, int]]) -> None:
+        for addr in targets:
+            try:
+                self.sock.sendto(buf, addr)
+                self.counters["tx"] += 1
+            except (BlockingIOError, InterruptedError):
+                self.counters["tx_dropped"] += 1
+            except OSError:
+                self.counters["tx_errors"] += 1
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+@dataclass
+class RunSummary:
+    """How a run ended (STYLE.md habit 10) and what it did."""
+
+    reason: str
+    sim_time_s: float
+    wall_time_s: float
+    counters: dict = field(default_factory=dict)
+
+    @property
+    def rtf(self) -> float:
+        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+    def to_dict(self) -> dict:
+        return {"reason": self.reason, "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s,
+                "real_time_factor": self.rtf, **self.counters}
+
+
+class SitlDaemon:
+    """The vehicle process: build with a :class:`DaemonConfig`, then :meth:`run` until stopped."""
+
+    def __init__(self, cfg: DaemonConfig, clock: BootClock | None = None):
+        import numpy as np
+
+        from ..control.artifact import load_cascade
+        from ..mission.files import MissionFileError, load_mission
+        from ..model.params import initial_state
+        from ..model.vehicle import load_vehicle
+        from .engine import ClosedLoop, EngineOptions
+        from .mavlink_vehicle import MavlinkVehicle
+        from .params import build_param_store
+        from .vehicle_logic import Autopilot
+
+        self.cfg = cfg
+        self.clock = clock or BootClock()
+        self.log = (lambda *a: None) if cfg.quiet else (lambda *a: print("fahex-sitl:", *a, file=sys.stderr,
+                                                                          flush=True))
+        vehicle = load_vehicle(cfg.vehicle)
+        lim = vehicle.limits
+        opts = EngineOptions(max_tilt_deg=lim.max_tilt_deg, max_speed_h=lim.max_speed_h,
+                             max_speed_up=lim.max_speed_up, max_speed_down=lim.max_speed_down)
+        dt = 1.0 / opts.control_hz
+        source = "shipped" if cfg.controllers is None else "directory"
+        controllers = load_cascade(cfg.controllers, vehicle_hash=vehicle.hash(), dt=dt)
+        self.controller_source = source
+        state = initial_state(euler=(0.0, 0.0, math.radians(cfg.home.yaw_deg)))
+        self.loop = ClosedLoop(vehicle, controllers, opts, np.random.default_rng(cfg.seed), state=state)
+        self.params = build_param_store(vehicle, sysid=cfg.sysid, speedup=cfg.speedup, control_hz=opts.control_hz,
+                                        physics_hz=opts.physics_hz, controller_source=source,
+                                        max_accel=opts.max_accel, max_tilt_deg=opts.max_tilt_deg,
+                                        max_yaw_rate_deg=opts.max_yaw_rate_deg, flat_limit=opts.flat_limit)
+        for name, value in cfg.params:
+            if name not in self.params:
+                raise ConfigError("--param", name, "unknown parameter")
+            res = self.params.set(name, value)
+            if not res.ok:
+                raise ConfigError("--param", name, res.reason)
+        self.frame = LocalFrame(GeoPoint(cfg.home.lat_deg, cfg.home.lon_deg, cfg.home.alt_m))
+        self.autopilot = Autopilot(self.loop, self.params, self.frame)
+        self.links = [UdpLink(i, lc, cfg.sysid) for i, lc in enumerate(cfg.links)]
+        self.mav = MavlinkVehicle(self.autopilot, self.params, self.clock, sysid=cfg.sysid,
+                                  n_links=len(self.links))
+        if cfg.mission is not None:
+            try:
+                plan = load_mission(cfg.mission)
+            except (MissionFileError, OSError) as err:
+                raise ConfigError(str(cfg.mission), "", str(err)) from None
+            ok, reason = self.mav.preload(plan)
+            if not ok:
+                raise ConfigError(str(cfg.mission), "", reason)
+        self.pacer = Pacer(float(self.params["SIM_SPEEDUP"]))
+        self.chunk = chunk_ticks(self.pacer.speedup, self.loop.dt)
+        self.tlog = TlogWriter(cfg.tlog, self.clock.unix_usec) if cfg.tlog is not None else None
+        self.counters: Counter = Counter()
+        self._stop: str | None = None
+        self._errors_shown = 0
+
+    # ------------------------------------------------------------------------------------------------------------------
+    def request_stop(self, reason: str) -> None:
+        """Ask the loop to end after the current iteration (signal-safe)."""
+        if self._stop is None:
+            self._stop = reason
+
+    def _dispatch(self, outs: list, now: float) -> None:
+        for link_index, msg in outs:
+            targets = self.links if link_index is None else (self.links[link_index],)
+            for ln in targets:
+                tg = ln.targets(now)
+                if not tg:
+                    continue
+                try:
+                    buf = ln.pack(msg)
+                except Exception as err:  # noqa: BLE001 - a bad field value must not stop the vehicle
+                    self.counters["pack_errors"] += 1
+                    self._show_error(f"cannot pack {msg.get_type()}: {err}")
+                    continue
+                ln.send(buf, tg)
+                self.counters["tx_msgs"] += 1
+                if self.tlog is not None:
+                    self.tlog.write(buf)
+
+    def _show_error(self, text: str) -> None:
+        if self._errors_shown < 20:
+            self._errors_shown += 1
+            print(f"fahex-sitl: error: {text}", file=sys.stderr, flush=True)
+
+    def _poll(self, now: float) -> None:
+        for ln in self.links:
+            for _addr, data in ln.receive(now):
+                self.counters["rx_datagrams"] += 1
+                for msg in ln.parse(data):
+                    kind = msg.get_type()
+                    if kind == "BAD_DATA":
+                        self.counters["rx_bad"] += 1
+                        self.mav.counters["rx_bad"] += 1
+                        continue
+                    if kind.startswith("UNKNOWN_"):
+                        self.counters["rx_unknown"] += 1
+                        continue
+                    self.counters["rx_msgs"] += 1
+                    if self.tlog is not None:
+                        self.tlog.write(msg.get_msgbuf())
+                    try:
+                        outs = self.mav.handle(msg, now, ln.index)
+                    except Exception:  # noqa: BLE001 - never crash on one message; say what happened
+                        self.counters["handler_errors"] += 1
+                        self._show_error(f"while handling {kind}:\n{traceback.format_exc()}")
+                        continue
+                    self._dispatch(outs, now)
+
+    def describe_links(self) -> str:
+        parts = []
+        for ln in self.links:
+            rem = f" -> {ln.remote[0]}:{ln.remote[1]}" if ln.remote else " (answers whoever talks)"
+            parts.append(f"{ln.cfg.name} udp {ln.local[0]}:{ln.local[1]}{rem}")
+        return "; ".join(parts)
+
+    def run(self) -> RunSummary:
+        """Run until stopped; returns the summary (also printed on stderr)."""
+        cfg = self.cfg
+        clock = self.clock
+        loop, ap, mav = self.loop, self.autopilot, self.mav
+        start_wall = clock.now()
+        deadline = start_wall + cfg.duration_s if cfg.duration_s is not None else math.inf
+        speed = "as fast as possible" if self.pacer.as_fast_as_possible else f"{self.pacer.speedup:g}x"
+        self.log(f"sysid {cfg.sysid}, {speed}, controllers: {self.controller_source}; {self.describe_links()}")
+        self.log("ready")
+        socks = [ln.sock for ln in self.links]
+        try:
+            while self._stop is None:
+                now = clock.now()
+                if now >= deadline:
+                    self._stop = "duration"
+                    break
+                self._poll(now)
+                sp = float(self.params["SIM_SPEEDUP"])
+                if sp != self.pacer.speedup:
+                    self.pacer.speedup = sp
+                    self.chunk = chunk_ticks(sp, loop.dt)
+                    self.log(f"speed-up now {'as fast as possible' if sp <= 0 else f'{sp:g}x'}")
+                now = clock.now()
+                try:
+                    events = []
+                    if self.pacer.wait(loop.t, now) <= 0.0:
+                        loop.advance_ticks(self.chunk)
+                        if loop.diverged:
+                            self._stop = "diverged"
+                        events = ap.update(loop.t, now)
+                    outs = mav.tick(now, events)
+                except Exception:  # noqa: BLE001 - a bug in one update must not take the vehicle down
+                    self.counters["loop_errors"] += 1
+                    self._show_error(f"in the vehicle loop:\n{traceback.format_exc()}")
+                    outs = []
+                self._dispatch(outs, now)
+                if self.tlog is not None:
+                    self.tlog.flush()
+                now = clock.now()
+                wait = min(self.pacer.wait(loop.t, now), mav.next_due() - now, _MAX_SLEEP_S)
+                if wait > 0.0:
+                    try:
+                        select.select(socks, [], [], wait)
+                    except InterruptedError:
+                        pass
+        finally:
+            wall = clock.now() - start_wall
+            reason = self._stop or "error"
+            counters = dict(self.counters)
+            for ln in self.links:
+                for k, v in ln.counters.items():
+                    counters[f"{ln.cfg.name}_{k}"] = counters.get(f"{ln.cfg.name}_{k}", 0) + v
+            counters.update({f"mav_{k}": v for k, v in mav.counters.items()})
+            counters["pacer_overruns"] = self.pacer.overruns
+            summary = RunSummary(reason, float(loop.t), wall, counters)
+            if self.tlog is not None:
+                self.tlog.close()
+            for ln in self.links:
+                ln.close()
+            self.log(f"stopped ({reason}): {loop.t:.1f} s simulated in {wall:.1f} s "
+                     f"(real-time factor {summary.rtf:.1f}), received {counters.get('rx_msgs', 0)} messages "
+                     f"({counters.get('rx_bad', 0)} bad, {counters.get('rx_unknown', 0)} unknown), "
+                     f"sent {counters.get('tx_msgs', 0)}")
+            if cfg.stats_json is not None:
+                Path(cfg.stats_json).write_text(json.dumps(summary.to_dict(), indent=1, sort_keys=True))
+        return summary
+
+
+# ---- command line ------------------------------------------------------------------------------------------------
+def add_run_parser(sub) -> argparse.ArgumentParser:
+    """Register ``fahex-sitl run`` on an argparse sub-parser collection."""
+    p = sub.add_parser("run", help="run the SITL: a MAVLink vehicle on UDP (PX4 hexarotor)",
+                       description="Run the simulated vehicle and serve MAVLink on UDP (PX4 ports by default).")
+    p.add_argument("--vehicle", type=Path, default=None, help="vehicle YAML (default: the shipped one)")
+    p.add_argument("--controllers", type=Path, default=None,
+                   help="directory of controller artifacts (default: the shipped fahex_sitl/data/controllers)")
+    p.add_argument("--speedup", type=float, default=1.0,
+                   help="simulated seconds per wall second (default 1; 0 = as fast as possible)")
+    p.add_argument("--instance", type=int, default=0,
+                   help="instance N: sysid N+1, every default port +N (default 0)")
+    p.add_argument("--home", type=str, default=None, metavar="LAT,LON,ALT[,YAW]",
+                   help="start position and heading (default PX4's 47.397742,8.545594,488,0); write "
+                        "--home=LAT,... when LAT is negative")
+    p.add_argument("--mission", type=Path, default=None, help="preload a mission (QGC WPL 110 or .plan)")
+    p.add_argument("--tlog", type=Path, default=None, help="write a MAVProxy-format .tlog of both directions")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S wall-clock seconds")
+    p.add_argument("--listen", action="append", default=[], metavar="[HOST:]PORT",
+                   help="server link: bind PORT and answer whoever talks (repeatable)")
+    p.add_argument("--out", action="append", default=[], metavar="HOST:PORT",
+                   help="extra link sending to HOST:PORT (repeatable)")
+    p.add_argument("--no-gcs", action="store_true", help="no GCS link (18570+N -> 14550)")
+    p.add_argument("--no-api", action="store_true", help="no API link (14580+N -> 14540+N)")
+    p.add_argument("--gcs-remote", type=str, default=None, metavar="HOST:PORT",
+                   help="where the GCS link sends (default 127.0.0.1:14550)")
+    p.add_argument("--api-remote", type=str, default=None, metavar="HOST:PORT",
+                   help="where the API link sends (default 127.0.0.1:14540+N)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a parameter at start-up (repeatable), e.g. RTL_RETURN_ALT=15")
+    p.add_argument("--seed", type=int, default=0, help="seed of sensor noise and turbulence")
+    p.add_argument("--stats-json", type=Path, default=None, help="write the run summary as JSON at exit")
+    p.add_argument("--quiet", action="store_true", help="no start-up and summary lines on stderr")
+    p.set_defaults(func=cmd_run)
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> DaemonConfig:
+    """Validate the command line into a :class:`DaemonConfig` (ConfigError with one line on mistakes)."""
+    n = int(args.instance)
+    if not 0 <= n <= 253:
+        raise ConfigError("--instance", "", f"must be 0..253, got {n}")
+    if not (math.isfinite(args.speedup) and 0 <= args.speedup <= 1000):
+        raise ConfigError("--speedup", "", f"must be 0..1000 (0: as fast as possible), got {args.speedup}")
+    try:
+        home = parse_home(args.home) if args.home else DEFAULT_HOME
+        links = []
+        if not args.no_gcs:
+            remote = parse_hostport(args.gcs_remote) if args.gcs_remote else ("127.0.0.1", GCS_REMOTE)
+            links.append(LinkConfig("gcs", ("0.0.0.0", GCS_LOCAL_BASE + n), remote))
+        if not args.no_api:
+            remote = parse_hostport(args.api_remote) if args.api_remote else ("127.0.0.1", API_REMOTE_BASE + n)
+            links.append(LinkConfig("api", ("0.0.0.0", API_LOCAL_BASE + n), remote))
+        for i, spec in enumerate(args.listen):
+            links.append(LinkConfig(f"listen{i}", parse_hostport(spec, "0.0.0.0"), None))
+        for i, spec in enumerate(args.out):
+            links.append(LinkConfig(f"out{i}", ("0.0.0.0", 0), parse_hostport(spec)))
+    except ValueError as err:
+        raise ConfigError("command line", "", str(err)) from None
+    if not links:
+        raise ConfigError("command line", "", "no link left (--no-gcs and --no-api without --listen/--out)")
+    params = []
+    for spec in args.param:
+        name, eq, value = spec.partition("=")
+        try:
+            if not eq:
+                raise ValueError
+            params.append((name.strip(), float(value)))
+        except ValueError:
+            raise ConfigError("--param", spec, "expected NAME=VALUE with a number") from None
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError("--duration", "", f"must be > 0 seconds, got {args.duration}")
+    return DaemonConfig(links=tuple(links), instance=n, speedup=float(args.speedup), home=home,
+                        vehicle=args.vehicle, controllers=args.controllers,
+                        mission=args.mission, tlog=args.tlog,
+                        duration_s=args.duration, params=tuple(params), seed=int(args.seed),
+                        stats_json=args.stats_json, quiet=bool(args.quiet))
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``fahex-sitl run``: build the daemon, run it until SIGINT/SIGTERM or ``--duration``."""
+    cfg = config_from_args(args)
+    daemon = SitlDaemon(cfg)
+
+    def on_signal(signum, _frame):
+        daemon.request_stop(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        summary = daemon.run()
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return 1 if summary.reason == "diverged" else 0

@@ -1,0 +1,146 @@
+"""The SITL's parameter table: PX4 names that clients read or write, the simulation's ``SIM_*`` knobs, and the
+vehicle/controller values (``FAH_*``), declared once with types, ranges and units.
+
+Who reads what (MAVLINK.md §5, §13):
+
+- MAVSDK-PX4 reads/writes ``MIS_TAKEOFF_ALT`` (takeoff altitude) and ``RTL_RETURN_ALT``.
+- QGroundControl's PX4 plugin needs ``SYS_AUTOSTART ≠ 0`` (else a "parameters missing" dialog) and reads about thirty
+  more when its setup pages open (``CAL_*_ID``, ``RC_MAP_*``, ``COM_FLTMODE1…6``, ``NAV_DLL_ACT``, …); they are
+  published with plausible simulator values. ``_HASH_CHECK`` is deliberately absent.
+- The autopilot (:mod:`fahex_sitl.sitl.vehicle_logic`) reads the ``MPC_*``, ``NAV_*``, ``RTL_*``, ``COM_*`` and
+  ``MIS_*`` values at every update, and applies ``SIM_*``/``FAH_*`` changes to the closed loop when the store's
+  revision changes; the daemon applies ``SIM_SPEEDUP``.
+
+Defaults follow PX4 except where our vehicle or a fast SITL asks otherwise, and those say so: speeds are capped by the
+vehicle limits of the vehicle YAML (5 m/s horizontal, 2 m/s up, 1 m/s down by default), and ``RTL_RETURN_ALT`` is
+30 m (PX4: 60 m) so a return takes less than a minute of simulated time.
+
+Read-only parameters (identity, vehicle properties) refuse changes with a reason (the PARAM_VALUE answer carries the
+unchanged value and a STATUSTEXT says why).
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..mavlink.param_server import INT32, REAL32, ParamStore
+from ..model.vehicle import VehicleConfig
+
+__all__ = ["build_param_store", "CONTROLLER_SOURCES"]
+
+#: ``FAH_CTL_SRC`` values: where the running controllers came from.
+CONTROLLER_SOURCES = {"shipped": 0, "directory": 1, "temporary-pd": 2}
+
+
+def _read_only(name: str, old, new) -> str:
+    return "read-only"
+
+
+def build_param_store(vehicle: VehicleConfig, *, sysid: int, speedup: float, control_hz: float,
+                      physics_hz: float, controller_source: str = "shipped",
+                      max_accel: float = 1.0, max_tilt_deg: float = 30.0, max_yaw_rate_deg: float = 60.0,
+                      flat_limit: float = 1.0) -> ParamStore:
+    """Declare every parameter of the SITL.
+
+    Parameters
+    ----------
+    vehicle : the simulated vehicle (its limits bound the speed parameters; mass and tilt are published read-only).
+    sysid : our MAVLink system id (``MAV_SYS_ID``, read-only: set it with ``--instance``).
+    speedup : initial ``SIM_SPEEDUP`` (0: as fast as possible).
+    control_hz, physics_hz : published read-only (``FAH_CTL_HZ``, ``FAH_PHYS_HZ``).
+    controller_source : key of :data:`CONTROLLER_SOURCES`.
+    max_accel, max_tilt_deg, max_yaw_rate_deg, flat_limit : defaults of the cascade settings (engine options).
+    """
+    lim = vehicle.limits
+    ro = _read_only
+    s = ParamStore()
+    d = s.declare
+    # ---- identity and airframe (QGC: SYS_AUTOSTART != 0 means "airframe set up")
+    d("SYS_AUTOSTART", INT32, 6001, unit="", description="airframe: 6001 = Hexa X (QGC setup complete)", on_change=ro)
+    d("SYS_AUTOCONFIG", INT32, 0, min=0, max=2, description="reset on next boot (ignored)")
+    d("MAV_SYS_ID", INT32, int(sysid), min=1, max=254, description="MAVLink system id (set with --instance)",
+      on_change=ro)
+    d("MAV_TYPE", INT32, 13, description="MAV_TYPE_HEXAROTOR", on_change=ro)
+    # ---- simulated sensors (QGC sensor setup pages read their ids)
+    d("CAL_GYRO0_ID", INT32, 1310988, description="simulated gyro device id", on_change=ro)
+    d("CAL_ACC0_ID", INT32, 1310988, description="simulated accelerometer device id", on_change=ro)
+    d("CAL_MAG0_ID", INT32, 197388, description="simulated magnetometer device id", on_change=ro)
+    d("CAL_MAG1_ID", INT32, 0, description="second magnetometer (none)", on_change=ro)
+    d("CAL_MAG2_ID", INT32, 0, description="third magnetometer (none)", on_change=ro)
+    # ---- RC (there is no RC in the SITL; published so QGC's radio page has values)
+    d("COM_RC_IN_MODE", INT32, 4, min=0, max=4, description="stick input disabled: no RC needed to arm")
+    for name, ch in (("RC_MAP_ROLL", 1), ("RC_MAP_PITCH", 2), ("RC_MAP_THROTTLE", 3), ("RC_MAP_YAW", 4),
+                     ("RC_MAP_FLAPS", 0), ("RC_MAP_AUX1", 0), ("RC_MAP_AUX2", 0)):
+        d(name, INT32, ch, min=0, max=18, description="RC channel mapping (unused in the SITL)")
+    for i in range(1, 7):
+        d(f"COM_FLTMODE{i}", INT32, -1, min=-1, max=20, description="RC flight mode slot (unused)")
+    d("COM_RC_LOSS_T", REAL32, 0.5, min=0.0, max=35.0, unit="s", description="RC loss timeout (no RC: unused)")
+    d("NAV_RCL_ACT", INT32, 2, min=0, max=6, description="RC loss action (no RC: unused)")
+    # ---- battery
+    d("BAT1_SOURCE", INT32, 0, min=-1, max=2, description="battery source: power module (simulated)")
+    d("COM_LOW_BAT_ACT", INT32, 0, min=0, max=3, description="low-battery action (0: warning only)")
+    # ---- takeoff, mission, RTL, landing
+    d("MIS_TAKEOFF_ALT", REAL32, 2.5, min=0.5, max=500.0, unit="m",
+      description="takeoff altitude above home (NAV_TAKEOFF with NaN altitude, MAVSDK takeoff)")
+    d("NAV_ACC_RAD", REAL32, 2.0, min=0.05, max=200.0, unit="m",
+      description="default horizontal acceptance radius of waypoints (item param2 = 0)")
+    d("NAV_MC_ALT_RAD", REAL32, 0.8, min=0.05, max=10.0, unit="m", description="altitude acceptance of waypoints")
+    d("RTL_RETURN_ALT", REAL32, 30.0, min=0.0, max=500.0, unit="m",
+      description="RTL climbs to max(this, current) above home before returning (PX4 default 60 m)")
+    d("RTL_DESCEND_ALT", REAL32, 10.0, min=0.0, max=500.0, unit="m", description="published for QGC")
+    d("RTL_LAND_DELAY", REAL32, 0.0, min=-1.0, max=300.0, unit="s",
+      description="hover over home before landing (-1: hover until told otherwise)")
+    d("MPC_LAND_SPEED", REAL32, 0.7, min=0.2, max=float(lim.max_speed_down), unit="m/s",
+      description="descent speed below MPC_LAND_ALT2")
+    d("MPC_LAND_ALT2", REAL32, 5.0, min=0.0, max=122.0, unit="m",
+      description="below this height the descent slows to MPC_LAND_SPEED")
+    d("COM_DISARM_LAND", REAL32, 2.0, min=-1.0, max=20.0, unit="s",
+      description="auto-disarm this long after landing (simulated time; -1 disables)")
+    d("COM_DISARM_PRFLT", REAL32, 10.0, min=-1.0, max=20.0, unit="s",
+      description="auto-disarm when armed without takeoff this long (wall clock; -1 disables)")
+    # ---- speeds and cascade settings
+    d("MPC_XY_VEL_MAX", REAL32, float(lim.max_speed_h), min=0.5, max=float(lim.max_speed_h), unit="m/s",
+      description="horizontal speed limit (capped by the vehicle limit)")
+    d("MPC_XY_CRUISE", REAL32, float(lim.max_speed_h), min=0.5, max=float(lim.max_speed_h), unit="m/s",
+      description="default horizontal speed in missions and RTL")
+    d("MPC_Z_VEL_MAX_UP", REAL32, float(lim.max_speed_up), min=0.5, max=float(lim.max_speed_up), unit="m/s",
+      description="climb speed limit")
+    d("MPC_Z_VEL_MAX_DN", REAL32, float(lim.max_speed_down), min=0.2, max=float(lim.max_speed_down), unit="m/s",
+      description="descent speed limit")
+    d("MPC_ACC_HOR", REAL32, float(max_accel), min=0.5, max=10.0, unit="m/s^2",
+      description="acceleration limit of the reference generator")
+    d("MPC_TILTMAX_AIR", REAL32, float(max_tilt_deg), min=5.0, max=60.0, unit="deg",
+      description="tilt limit of the guidance loop and of SET_ATTITUDE_TARGET")
+    d("MPC_YAWRAUTO_MAX", REAL32, float(max_yaw_rate_deg), min=5.0, max=360.0, unit="deg/s",
+      description="yaw rate limit of the reference generator")
+    d("GF_MAX_HOR_DIST", REAL32, 0.0, min=0.0, max=10000.0, unit="m", description="geofence (0: none)")
+    # ---- offboard and data-link failsafes
+    d("COM_OF_LOSS_T", REAL32, 1.0, min=0.2, max=60.0, unit="s",
+      description="offboard setpoint loss timeout (wall clock), then Hold")
+    d("NAV_DLL_ACT", INT32, 0, min=0, max=3,
+      description="GCS link-loss action: 0 disabled, 1 Hold, 2 Return, 3 Land")
+    d("COM_DL_LOSS_T", INT32, 10, min=1, max=300, unit="s",
+      description="GCS heartbeat loss timeout (wall clock)")
+    # ---- simulation knobs (ArduPilot SITL names and meaning)
+    d("SIM_SPEEDUP", REAL32, float(speedup), min=0.0, max=1000.0, unit="",
+      description="simulated seconds per wall second (0: as fast as possible)")
+    d("SIM_WIND_SPD", REAL32, 0.0, min=0.0, max=30.0, unit="m/s", description="mean wind speed")
+    d("SIM_WIND_DIR", REAL32, 0.0, min=-360.0, max=360.0, unit="deg", description="direction the wind comes from")
+    d("SIM_WIND_TURB", REAL32, 0.0, min=0.0, max=10.0, unit="m/s", description="turbulence standard deviation")
+    d("SIM_WIND_TC", REAL32, 2.0, min=0.05, max=60.0, unit="s", description="turbulence correlation time")
+    d("SIM_ENGINE_FAIL", INT32, 0, min=0, max=63, description="bitmask of failed rotors (bit 0 = rotor 1)")
+    d("SIM_ENGINE_MUL", REAL32, 0.0, min=0.0, max=1.0, unit="",
+      description="thrust multiplier of the rotors in SIM_ENGINE_FAIL")
+    # ---- vehicle and controller (fully actuated specifics)
+    d("FAH_FLAT_LIM", REAL32, float(flat_limit), min=0.0, max=2.4, unit="N",
+      description="lateral force used before banking (force-first split)")
+    d("FAH_LATERAL", INT32, 0, min=0, max=1, description="0 force-first lateral split, 1 paper's raw outputs")
+    d("FAH_MASS", REAL32, float(vehicle.mass), unit="kg", description="vehicle mass", on_change=ro)
+    d("FAH_TILT", REAL32, float(vehicle.geometry.tilt_deg), unit="deg", description="rotor cant", on_change=ro)
+    d("FAH_CTL_HZ", REAL32, float(control_hz), unit="Hz", description="control rate", on_change=ro)
+    d("FAH_PHYS_HZ", REAL32, float(physics_hz), unit="Hz", description="physics rate", on_change=ro)
+    d("FAH_CTL_SRC", INT32, CONTROLLER_SOURCES[controller_source],
+      description="controllers: 0 shipped H-inf, 1 --controllers directory, 2 temporary PD stand-in",
+      on_change=ro)
+    assert all(math.isfinite(float(s.get(n))) for n in s.names)
+    return s
