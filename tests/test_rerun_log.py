@@ -183,3 +183,17 @@ def test_quaternion_helpers() -> None:
                       [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                       [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
         np.testing.assert_allclose(r @ [0, 0, 1], -u, atol=1e-12)
+
+
+def test_sitl_daemon_live_view_to_file(tmp_path: Path) -> None:
+    # fahex-sitl run --rerun FILE.rrd streams the live view; read it back with rerun's own loader
+    import subprocess
+    import sys
+
+    rrd = tmp_path / "live.rrd"
+    r = subprocess.run([sys.executable, "-m", "fahex_sitl.cli", "run", "--speedup", "5", "--duration", "2",
+                        "--no-gcs", "--no-api", "--listen", "127.0.0.1:0", "--quiet", "--rerun", str(rrd)],
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    entities = set(RrdReader(str(rrd)).store().schema().entity_paths())
+    assert {"/world/vehicle", "/world/vehicle/thrust", "/plots/rotor_speed_rad_s"} <= entities

@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigError
+from ..control.layout import O_REF_POS
 from .clock import BootClock, Pacer, chunk_ticks
 from .geo import DEFAULT_HOME, GeoPoint, LocalFrame, parse_home
 
@@ -62,6 +63,7 @@ API_LOCAL_BASE, API_REMOTE_BASE = 14580, 14540
 MAX_PEERS = 8
 PEER_TIMEOUT_S = 120.0
 _MAX_SLEEP_S = 0.02
+_RERUN_PERIOD_S = 0.04  # wall seconds between live rerun frames (25 Hz)
 
 
 def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
@@ -104,6 +106,7 @@ class DaemonConfig:
     seed: int = 0
     stats_json: Path | None = None
     quiet: bool = False
+    rerun: str | None = None
 
     @property
     def sysid(self) -> int:
@@ -272,6 +275,8 @@ class SitlDaemon:
         controllers = load_cascade(cfg.controllers, vehicle_hash=vehicle.hash(), dt=dt)
         self.controller_source = source
         state = initial_state(euler=(0.0, 0.0, math.radians(cfg.home.yaw_deg)))
+        # compile (or load from the cache) the closed loop before announcing "ready": one tick of a throwaway copy
+        ClosedLoop(vehicle, controllers, opts, np.random.default_rng(0), state=state).advance_ticks(1)
         self.loop = ClosedLoop(vehicle, controllers, opts, np.random.default_rng(cfg.seed), state=state)
         self.params = build_param_store(vehicle, sysid=cfg.sysid, speedup=cfg.speedup, control_hz=opts.control_hz,
                                         physics_hz=opts.physics_hz, controller_source=source,
@@ -363,6 +368,19 @@ class SitlDaemon:
             parts.append(f"{ln.cfg.name} udp {ln.local[0]}:{ln.local[1]}{rem}")
         return "; ".join(parts)
 
+    def _recorder(self):
+        """The live rerun view asked for by ``--rerun`` (None without it)."""
+        sink = self.cfg.rerun
+        if not sink:
+            return None
+        from ..logging.rerun_log import LiveRecorder
+
+        if sink == "spawn":
+            return LiveRecorder(f"fahex_sitl_{self.cfg.sysid}", spawn=True, vehicle=self.loop.vehicle)
+        if sink.startswith("rerun"):
+            return LiveRecorder(f"fahex_sitl_{self.cfg.sysid}", connect=sink, vehicle=self.loop.vehicle)
+        return LiveRecorder(f"fahex_sitl_{self.cfg.sysid}", save_path=sink, vehicle=self.loop.vehicle)
+
     def run(self) -> RunSummary:
         """Run until stopped; returns the summary (also printed on stderr)."""
         cfg = self.cfg
@@ -374,6 +392,7 @@ class SitlDaemon:
         self.log(f"sysid {cfg.sysid}, {speed}, controllers: {self.controller_source}; {self.describe_links()}")
         self.log("ready")
         socks = [ln.sock for ln in self.links]
+        recorder, last_frame = self._recorder(), -math.inf
         try:
             while self._stop is None:
                 now = clock.now()
@@ -394,6 +413,9 @@ class SitlDaemon:
                         if loop.diverged:
                             self._stop = "diverged"
                         events = ap.update(loop.t, now)
+                        if recorder is not None and now - last_frame >= _RERUN_PERIOD_S:
+                            recorder.log_state(loop.t, loop.y, ref_pos=loop.out[O_REF_POS:O_REF_POS + 3])
+                            last_frame = now
                     outs = mav.tick(now, events)
                 except Exception:  # noqa: BLE001 - a bug in one update must not take the vehicle down
                     self.counters["loop_errors"] += 1
@@ -421,6 +443,8 @@ class SitlDaemon:
             summary = RunSummary(reason, float(loop.t), wall, counters)
             if self.tlog is not None:
                 self.tlog.close()
+            if recorder is not None:
+                recorder.close()
             for ln in self.links:
                 ln.close()
             self.log(f"stopped ({reason}): {loop.t:.1f} s simulated in {wall:.1f} s "
@@ -465,6 +489,8 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of sensor noise and turbulence")
     p.add_argument("--stats-json", type=Path, default=None, help="write the run summary as JSON at exit")
     p.add_argument("--quiet", action="store_true", help="no start-up and summary lines on stderr")
+    p.add_argument("--rerun", type=str, default=None, metavar="SINK",
+                   help="live rerun view: 'spawn' (start a viewer), a rerun+http:// address, or FILE.rrd")
     p.set_defaults(func=cmd_run)
     return p
 
@@ -508,7 +534,7 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
                         vehicle=args.vehicle, controllers=args.controllers,
                         mission=args.mission, tlog=args.tlog,
                         duration_s=args.duration, params=tuple(params), seed=int(args.seed),
-                        stats_json=args.stats_json, quiet=bool(args.quiet))
+                        stats_json=args.stats_json, quiet=bool(args.quiet), rerun=args.rerun)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
