@@ -29,17 +29,7 @@ OTHER_GCS = (245, 1)
 LAT, LON = 473977420, 85455940
 
 
-class Wire:
-    """Packs messages as one MAVLink system and parses them back as the other side would."""
-
-    def __init__(self, sysid: int, compid: int):
-        self.tx = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self.rx = M.MAVLink(None)
-
-    def __call__(self, msg):
-        msgs = self.rx.parse_buffer(msg.pack(self.tx))
-        assert msgs is not None and len(msgs) == 1
-        return msgs[0]
+from mavwire import Wire  # noqa: E402  (shared with the other protocol tests)
 
 
 VEHICLE = Wire(1, 1)

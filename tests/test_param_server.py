@@ -23,17 +23,7 @@ if getattr(mavlink, "WIRE_PROTOCOL_VERSION", "1.0") != "2.0":
 M = mavlink
 
 
-class Wire:
-    """Packs as one system, parses as the other: the server sees and emits real MAVLink 2 frames."""
-
-    def __init__(self, sysid: int, compid: int):
-        self.tx = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self.rx = M.MAVLink(None)
-
-    def __call__(self, msg):
-        msgs = self.rx.parse_buffer(msg.pack(self.tx))
-        assert msgs is not None and len(msgs) == 1
-        return msgs[0]
+from mavwire import Wire  # noqa: E402  (shared with the other protocol tests)
 
 
 GCS, VEHICLE = Wire(255, 190), Wire(1, 1)
