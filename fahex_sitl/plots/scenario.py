@@ -24,6 +24,24 @@ def _mark(ax, scn, t_end):
             ax.axvspan(d.t_start, t1, color="k", alpha=0.08)
 
 
+def _tracking(scn, t, actual, refs, labels, title: str, path: Path) -> Path:
+    """Three stacked panels of a vehicle signal against its reference."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for ax, a, r, lab in zip(axes, actual, refs, labels):
+        ax.plot(t, a, "b-", lw=1.2, label="vehicle")
+        ax.plot(t, r, "r--", lw=1.0, label="reference")
+        _mark(ax, scn, t[-1])
+        ax.set_ylabel(lab)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, loc="best")
+    axes[0].set_title(title, fontsize=10)
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_scenario(result, scn, out_dir: str | Path) -> list[Path]:
     """Save ``<name>_position.png``, ``<name>_attitude.png`` and ``<name>_actuators.png``."""
     out = Path(out_dir)
@@ -32,42 +50,16 @@ def plot_scenario(result, scn, out_dir: str | Path) -> list[Path]:
     t = loop.logged("t")[:, 0]
     pos, ref = loop.logged("pos"), loop.logged("ref_pos")
     eul, att_ref = np.degrees(loop.logged("euler")), np.degrees(loop.logged("att_ref"))
-    yaw_ref = np.degrees(loop.logged("ref_yaw")[:, 0])
-    paths = []
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    for i, (ax, lab) in enumerate(zip(axes, ("x north (m)", "y east (m)", "z down (m)"))):
-        ax.plot(t, pos[:, i], "b-", lw=1.2, label="vehicle")
-        ax.plot(t, ref[:, i], "r--", lw=1.0, label="reference")
-        _mark(ax, scn, t[-1])
-        ax.set_ylabel(lab)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8, loc="best")
-    axes[0].set_title(f"{scn.name}: position (disturbances shaded, payload kicks dashed) — {result.status.value}",
-                      fontsize=10)
-    axes[-1].set_xlabel("time (s)")
-    fig.tight_layout()
-    p = out / f"{scn.name}_position.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(p)
-
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    refs = (att_ref[:, 0], att_ref[:, 1], yaw_ref)
-    for i, (ax, lab) in enumerate(zip(axes, ("roll φ (deg)", "pitch θ (deg)", "yaw ψ (deg)"))):
-        ax.plot(t, eul[:, i], "b-", lw=1.2, label="vehicle")
-        ax.plot(t, refs[i], "r--", lw=1.0, label="reference")
-        _mark(ax, scn, t[-1])
-        ax.set_ylabel(lab)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8)
-    axes[0].set_title(f"{scn.name}: attitude — the vehicle banks only when the lateral force is not enough",
-                      fontsize=10)
-    axes[-1].set_xlabel("time (s)")
-    fig.tight_layout()
-    p = out / f"{scn.name}_attitude.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(p)
+    yaw_ref = np.degrees(np.unwrap(loop.logged("ref_yaw")[:, 0]))
+    eul[:, 2] = np.degrees(np.unwrap(loop.logged("euler")[:, 2]))  # no jumps at ±180°
+    paths = [
+        _tracking(scn, t, pos.T, ref.T, ("x north (m)", "y east (m)", "z down (m)"),
+                  f"{scn.name}: position (disturbances shaded, payload kicks dashed) — {result.status.value}",
+                  out / f"{scn.name}_position.png"),
+        _tracking(scn, t, eul.T, (att_ref[:, 0], att_ref[:, 1], yaw_ref), ("roll φ (deg)", "pitch θ (deg)", "yaw ψ (deg)"),
+                  f"{scn.name}: attitude — the vehicle banks only when the lateral force is not enough",
+                  out / f"{scn.name}_attitude.png"),
+    ]
 
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     axes[0].plot(t, loop.logged("rotor_speed"), lw=0.8)
