@@ -29,7 +29,7 @@ from ..model.vehicle import VehicleConfig
 __all__ = ["build_param_store", "CONTROLLER_SOURCES"]
 
 #: ``FAH_CTL_SRC`` values: where the running controllers came from.
-CONTROLLER_SOURCES = {"shipped": 0, "directory": 1, "temporary-pd": 2}
+CONTROLLER_SOURCES = {"shipped": 0, "directory": 1}
 
 
 def _read_only(name: str, old, new) -> str:
@@ -140,7 +140,7 @@ def build_param_store(vehicle: VehicleConfig, *, sysid: int, speedup: float, con
     d("FAH_CTL_HZ", REAL32, float(control_hz), unit="Hz", description="control rate", on_change=ro)
     d("FAH_PHYS_HZ", REAL32, float(physics_hz), unit="Hz", description="physics rate", on_change=ro)
     d("FAH_CTL_SRC", INT32, CONTROLLER_SOURCES[controller_source],
-      description="controllers: 0 shipped H-inf, 1 --controllers directory, 2 temporary PD stand-in",
+      description="controllers: 0 shipped H-inf, 1 --controllers directory",
       on_change=ro)
     assert all(math.isfinite(float(s.get(n))) for n in s.names)
     return s
