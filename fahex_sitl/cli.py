@@ -237,6 +237,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """Sect. 4.3: μ-analysis (robust stability, modal margin, worst-case ||d->z1||) with cross-checks."""
+    from .robust.report import format_report, plot_analysis, run_analysis
+
+    v = _vehicle(args)
+    r = run_analysis(v, draws=args.draws, fly=not args.no_flight)
+    r["figures"] = [] if args.no_plots else [str(p) for p in plot_analysis(r, args.out)]
+    r.pop("_curves")
+    _emit(args, r, format_report(r) + "".join(f"\n  figure: {f}" for f in r["figures"]))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fahex-sitl", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -266,6 +278,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--install", action="store_true", help="write the artifacts into the package (shipped defaults)")
     p.add_argument("--control-hz", type=float, default=500.0, help="control rate for the discretisation")
     p.set_defaults(func=cmd_design)
+
+    p = sub.add_parser("analyze", help="Sect. 4.3: mu-analysis of the cascade (margins, worst-case gain)")
+    common(p)
+    p.add_argument("--draws", type=int, default=2000, help="random parameter draws for the cross-check")
+    p.add_argument("--no-flight", action="store_true", help="skip the nonlinear flights of the worst case")
+    p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("scenario", help="run a scenario file in closed loop and print its metrics")
     p.add_argument("file", type=Path)

@@ -31,7 +31,7 @@ import yaml
 
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "spec", "from_mapping", "load_yaml", "to_mapping"]
+__all__ = ["ConfigError", "spec", "from_mapping", "load_yaml", "loads_yaml", "parse_yaml", "read_text", "to_mapping"]
 
 
 class ConfigError(ValueError):
@@ -175,19 +175,11 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], source: str = "<config>"
 
 def load_yaml(cls: type[T], path: str | Path) -> T:
     """Read ``path`` and build ``cls``; missing files and YAML syntax errors are :class:`ConfigError` too."""
-    path = Path(path)
-    source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(source, "", "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(source, "", f"cannot read file ({exc.__class__.__name__}: {exc})") from None
-    return loads_yaml(cls, text, source)
+    return loads_yaml(cls, read_text(path), str(path))
 
 
-def loads_yaml(cls: type[T], text: str, source: str = "<string>") -> T:
-    """Parse YAML ``text`` and build ``cls`` (see :func:`load_yaml`)."""
+def parse_yaml(text: str, source: str = "<string>") -> Any:
+    """YAML ``text`` as plain data; a syntax error or an empty document is a one-line :class:`ConfigError`."""
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -197,7 +189,22 @@ def loads_yaml(cls: type[T], text: str, source: str = "<string>") -> T:
         raise ConfigError(source, "", f"YAML syntax error: {where}{problem}") from None
     if data is None:
         raise ConfigError(source, "", "file is empty")
-    return from_mapping(cls, data, source)
+    return data
+
+
+def read_text(path: str | Path) -> str:
+    """A config file's text; a missing or unreadable file is a one-line :class:`ConfigError`."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(str(path), "", "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(str(path), "", f"cannot read file ({exc.__class__.__name__}: {exc})") from None
+
+
+def loads_yaml(cls: type[T], text: str, source: str = "<string>") -> T:
+    """Parse YAML ``text`` and build ``cls`` (see :func:`load_yaml`)."""
+    return from_mapping(cls, parse_yaml(text, source), source)
 
 
 def to_mapping(obj: Any) -> Any:

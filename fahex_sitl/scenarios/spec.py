@@ -178,20 +178,10 @@ class Scenario:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario YAML (``pass`` is the key for :class:`PassCriteria`)."""
-    import yaml
+    from ..config import ConfigError, from_mapping, parse_yaml, read_text
 
-    from ..config import ConfigError, from_mapping
-
-    path = Path(path)
     source = str(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(source, "", "file not found") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}: " if mark is not None else ""
-        raise ConfigError(source, "", f"YAML syntax error: {where}{getattr(exc, 'problem', exc)}") from None
+    data = parse_yaml(read_text(path), source)
     if not isinstance(data, dict):
         raise ConfigError(source, "", "expected a mapping")
     if "pass_" in data:

@@ -1,0 +1,184 @@
+"""``fahex-sitl analyze``: the μ-analysis of paper Sect. 4.3 on our cascade, beside the paper's figures.
+
+Runs, on the shipped artifacts (continuous controllers) at hover with the ±20 % box of Eq. (17):
+robust stability margin (μ on jω), modal margin (μ on the boundary of {Re s < −0.6, ζ > 0.55}), worst-case
+‖d → z₁‖∞ of the thrust loop, then the cross-checks of issue 6: eigenvalues of random draws in the box scaled by the
+certified margins, and the critical parameter combination flown in the nonlinear closed loop at 0.9× and 1.1× its size.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .lft import cascade_lft, thrust_lft
+from .modal import check_boundary_pole, in_sector, modal_margin, stability_margin
+from .worstcase import worst_case_gain
+
+__all__ = ["run_analysis", "format_report", "plot_analysis", "PAPER"]
+
+PAPER = {"modal_margin": 1.04, "mu_upper_modal": 0.96, "worst_case_gain": 0.0189, "nominal_gain": 0.0180,
+         "sigma": 0.6, "zeta_min": 0.55}
+
+
+def _draws(unc, scale: float, n: int, rng: np.random.Generator, sigma: float | None, zeta: float | None) -> dict:
+    bad, worst_re, worst_z = 0, -np.inf, np.inf
+    for _ in range(n):
+        d = scale * rng.uniform(-1.0, 1.0, len(unc.params))
+        p = unc.close(d).poles()
+        worst_re = max(worst_re, float(p.real.max()))
+        worst_z = min(worst_z, float(np.min(-p.real / np.abs(p))))
+        ok = in_sector(p, sigma, zeta) if sigma is not None else bool(np.all(p.real < 0))
+        bad += 0 if ok else 1
+    return {"draws": n, "box": float(scale), "violations": bad, "max_real": worst_re, "min_damping": worst_z}
+
+
+def _fly(vehicle, unc, delta: np.ndarray, seconds: float = 8.0) -> dict:
+    """Fly the parameter combination δ in the nonlinear closed loop from hover, with a 0.5 s torque pulse."""
+    from ..model.params import hover_state
+    from ..sitl.engine import DIST_TORQUE, ClosedLoop
+
+    val = unc.values(delta)
+    tau = np.array([val[f"tau{i}"] for i in range(1, 7)])
+    cl = ClosedLoop(vehicle, time_constants=tau, mass_scale=val["m"] / vehicle.mass,
+                    inertia_scale=np.array([val["Ixx"], val["Iyy"], val["Izz"]]) / np.asarray(vehicle.inertia),
+                    state=hover_state(vehicle, (0.0, 0.0, -5.0)), log_capacity=int(seconds * 500) + 10)
+    cl.arm()
+    for ax in range(3):
+        cl.add_disturbance(0.5, 0.6, DIST_TORQUE, ax, 0.05)
+    cl.advance(seconds)
+    eu = cl.logged("euler")
+    t = cl.logged("t")[:, 0]
+    early = np.abs(eu[(t > 1.0) & (t < 3.0)]).max() if eu.size else np.nan
+    late = np.abs(eu[t > seconds - 2.0]).max() if eu.size else np.nan
+    return {"diverged": cl.diverged, "att_peak_1_3s_rad": float(early), "att_peak_last2s_rad": float(late),
+            "growing": bool(late > early) or cl.diverged}
+
+
+def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2000, seed: int = 0,
+                 fly: bool = True, lateral_mode: str = "force_first") -> dict:
+    """All figures of the analysis as one JSON-able dict (see the module docstring)."""
+    from ..control.artifact import load_cascade
+    from ..model.vehicle import default_vehicle
+
+    t0 = time.perf_counter()
+    v = default_vehicle() if vehicle is None else vehicle
+    arts = load_cascade(vehicle_hash=v.hash(), dt=0.002) if artifacts is None else artifacts
+    unc = cascade_lft(v, arts, k=k, lateral_mode=lateral_mode)
+    p0 = unc.N.poles()
+    rs = stability_margin(unc)
+    md = modal_margin(unc, PAPER["sigma"], PAPER["zeta_min"])
+    wc = worst_case_gain(thrust_lft(v, arts, k=k))
+    rng = np.random.default_rng(seed)
+    out: dict = {
+        "uncertain_parameters": [p.name for p in unc.params], "k": k, "lateral_mode": lateral_mode,
+        "nominal_slowest_real": float(p0.real.max()), "nominal_min_damping": float(np.min(-p0.real / np.abs(p0))),
+        "rs_margin": rs.margin, "rs_margin_achieved": rs.margin_upper, "rs_mu_upper": rs.mu_upper,
+        "rs_mu_lower": rs.mu_lower, "rs_gap": rs.gap, "rs_frequency_rad_s": float(rs.s_peak.imag),
+        "rs_worst_frequency_rad_s": float(rs.s_worst.imag),
+        "rs_worst_delta": None if rs.worst_delta is None else rs.worst_delta.tolist(),
+        "modal_margin": md.margin, "modal_margin_achieved": md.margin_upper, "mu_upper": md.mu_upper,
+        "mu_lower": md.mu_lower, "mu_gap": md.gap, "modal_point": [md.s_peak.real, md.s_peak.imag],
+        "modal_worst_point": [md.s_worst.real, md.s_worst.imag],
+        "modal_worst_delta": None if md.worst_delta is None else md.worst_delta.tolist(),
+        "worst_case_gain": wc.upper, "worst_case_gain_lower": wc.lower, "worst_case_gap": wc.gap,
+        "worst_case_frequency_rad_s": wc.upper_w, "worst_case_delta": wc.lower_delta.tolist(),
+        "nominal_gain": wc.nominal, "nominal_gain_frequency_rad_s": wc.nominal_w,
+        "design_gain_no_actuator": float(arts["thrust"].design["channel_norms"]["d->z1"]),
+        "paper": PAPER,
+    }
+    if rs.worst_delta is not None:
+        out["rs_worst_pole_distance"] = check_boundary_pole(unc, rs.worst_delta, rs.s_worst)
+    if md.worst_delta is not None:
+        out["modal_worst_pole_distance"] = check_boundary_pole(unc, md.worst_delta, md.s_worst)
+    out["draws_modal_box"] = _draws(unc, md.margin, draws, rng, PAPER["sigma"], PAPER["zeta_min"])
+    out["draws_rs_box"] = _draws(unc, rs.margin, draws // 2, rng, None, None)
+    out["draws_unit_box"] = _draws(unc, 1.0, draws // 2, rng, PAPER["sigma"], PAPER["zeta_min"])
+    if fly and rs.worst_delta is not None:
+        out["flight_rs_0.9"] = _fly(v, unc, 0.9 * rs.worst_delta)
+        out["flight_rs_1.1"] = _fly(v, unc, 1.1 * rs.worst_delta)
+    out["_curves"] = {"rs_w": rs.sweep.s.imag, "rs_up": rs.sweep.upper, "rs_lo": rs.sweep.lower,
+                      "md_s": md.sweep.s, "md_up": md.sweep.upper, "md_lo": md.sweep.lower,
+                      "wc_w": wc.w, "wc_up": wc.upper_curve, "wc_nom": wc.nominal_curve}
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def format_report(r: dict) -> str:
+    """The table beside the paper's figures."""
+    p = r["paper"]
+    lines = [f"mu-analysis at hover, {len(r['uncertain_parameters'])} real parameters "
+             f"({', '.join(r['uncertain_parameters'])}) each +-{100 * r['k']:.0f} % (Eq. 17); cascade "
+             f"'{r['lateral_mode']}', continuous controllers, first-order motors",
+             f"{'quantity':44s} {'ours':>12s} {'paper':>10s}",
+             f"{'modal margin (Re<-0.6, zeta>0.55)':44s} {r['modal_margin']:12.4f} {p['modal_margin']:10.2f}",
+             f"{'  mu upper / lower on the sector boundary':44s} {r['mu_upper']:6.3f}/{r['mu_lower']:5.3f} "
+             f"{p['mu_upper_modal']:10.2f}",
+             f"{'  gap (upper-lower)/upper':44s} {r['mu_gap']:12.2e}",
+             f"{'robust stability margin':44s} {r['rs_margin']:12.4f} {'-':>10s}",
+             f"{'  mu upper / lower on jw, at w (rad/s)':44s} {r['rs_mu_upper']:6.3f}/{r['rs_mu_lower']:5.3f} "
+             f"  w={r['rs_frequency_rad_s']:.2f}",
+             f"{'  gap':44s} {r['rs_gap']:12.2e}",
+             f"{'worst-case ||d->z1|| thrust loop (upper)':44s} {r['worst_case_gain']:12.5f} "
+             f"{p['worst_case_gain']:10.4f}",
+             f"{'  lower (best delta found) / gap':44s} {r['worst_case_gain_lower']:12.5f} {r['worst_case_gap']:.1e}",
+             f"{'nominal ||d->z1|| (with motors)':44s} {r['nominal_gain']:12.5f} {p['nominal_gain']:10.4f}",
+             f"{'nominal slowest pole / min damping':44s} {r['nominal_slowest_real']:6.3f}/"
+             f"{r['nominal_min_damping']:5.3f}  paper < -0.65 / > 0.7"]
+    for key in ("draws_modal_box", "draws_rs_box", "draws_unit_box"):
+        d = r[key]
+        lines.append(f"{key:24s} box {d['box']:.4f}: {d['draws']} draws, {d['violations']} violations, "
+                     f"max Re {d['max_real']:.3f}, min zeta {d['min_damping']:.3f}")
+    for key in ("rs_worst_pole_distance", "modal_worst_pole_distance"):
+        if key in r:
+            lines.append(f"{key}: {r[key]:.2e} (pole of the closed loop with the worst delta, to the boundary point)")
+    for key in ("flight_rs_0.9", "flight_rs_1.1"):
+        if key in r:
+            f = r[key]
+            lines.append(f"nonlinear flight, critical delta x{key[-3:]}: diverged={f['diverged']}, attitude peak "
+                         f"1-3 s {f['att_peak_1_3s_rad']:.3g} rad, last 2 s {f['att_peak_last2s_rad']:.3g} rad "
+                         f"-> {'growing' if f['growing'] else 'decaying'}")
+    lines.append(f"why ours differ: our geometry (beta = 20 deg), motors (tau = 0.02 s) and our own H-inf designs "
+                 f"(DESIGN.md §2, §4): nominal min damping {r['nominal_min_damping']:.3f} is barely above 0.55, "
+                 f"so little parametric change is needed to leave the sector; the thrust loop's d->z1 peaks at "
+                 f"w = {r['nominal_gain_frequency_rad_s']:.2g} rad/s (DC), where m and tau do not act, so its "
+                 f"worst case equals its nominal value")
+    lines.append(f"analysis time {r['seconds']:.1f} s")
+    return "\n".join(lines)
+
+
+def plot_analysis(r: dict, out: Path) -> list[Path]:
+    """μ vs frequency (jω), μ along the sector boundary, worst-case gain vs frequency."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    c = r["_curves"]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4))
+    w = np.maximum(c["rs_w"], 1e-3)
+    ax[0].semilogx(w, c["rs_up"], ".-", ms=2, label="upper (D-G)")
+    m = c["rs_lo"] > 0
+    ax[0].semilogx(w[m], c["rs_lo"][m], "rx", label="lower")
+    ax[0].set(xlabel="w (rad/s)", ylabel="mu", title=f"robust stability, margin {r['rs_margin']:.3f}")
+    s = c["md_s"]
+    ax[1].semilogx(np.abs(s), c["md_up"], ".-", ms=2, label="upper (D-G)")
+    m = c["md_lo"] > 0
+    ax[1].semilogx(np.abs(s)[m], c["md_lo"][m], "rx", label="lower")
+    ax[1].set(xlabel="|s| on the sector boundary", ylabel="mu",
+              title=f"modal (Re<-0.6, zeta>0.55), margin {r['modal_margin']:.3f}")
+    ax[2].semilogx(np.maximum(c["wc_w"], 1e-4), c["wc_up"], label="worst-case upper")
+    ax[2].semilogx(np.maximum(c["wc_w"], 1e-4), c["wc_nom"], "--", label="nominal")
+    ax[2].set(xlabel="w (rad/s)", ylabel="|d->z1|", title="thrust loop worst-case gain")
+    for a in ax:
+        a.grid(True, which="both", alpha=0.3)
+        a.legend()
+    fig.tight_layout()
+    path = out / "mu_analysis.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
