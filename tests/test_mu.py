@@ -138,3 +138,20 @@ def test_no_sampled_draw_violates_the_upper_bound(cascade):
         assert in_sector(unc.close(d).poles(), 0.6, 0.55, tol=1e-9)
     # and the lower bound's δ, just beyond the margin, really reaches the boundary
     assert check_boundary_pole(unc, md.worst_delta, md.s_worst) < 1e-8
+
+
+def test_analyze_cli_json_keys_and_consistency():
+    # issue 6: fahex-sitl analyze --json prints modal_margin, rs_margin, worst_case_gain, nominal_gain, mu_upper, mu_lower
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "fahex_sitl.cli", "analyze", "--json", "--no-plots", "--no-flight",
+                        "--draws", "200"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    for k in ("modal_margin", "rs_margin", "worst_case_gain", "nominal_gain", "mu_upper", "mu_lower"):
+        assert k in d, k
+    assert d["mu_lower"] <= d["mu_upper"] * (1 + 1e-9)
+    assert d["worst_case_gain"] >= d["nominal_gain"] * (1 - 1e-6)
+    assert d["rs_margin"] > 1.0  # the cascade is robustly stable over the whole +-20 % box
