@@ -579,6 +579,7 @@ class MavlinkVehicle:
             C.MAV_CMD_DO_REPOSITION: self._cmd_reposition,
             C.MAV_CMD_DO_CHANGE_SPEED: self._cmd_change_speed,
             C.MAV_CMD_DO_SET_HOME: self._cmd_set_home,
+            C.MAV_CMD_INJECT_FAILURE: self._cmd_inject_failure,
             C.MAV_CMD_DO_SET_MISSION_CURRENT: self._cmd_set_mission_current,
             C.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_message_interval,
             C.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_message_interval,
@@ -670,6 +671,31 @@ class MavlinkVehicle:
             alt += self.ap.home.alt_m
         return self.ap.set_home(lat, lon, alt), []
 
+    def _cmd_inject_failure(self, c: _Cmd, now: float, link: int):
+        """MAV_CMD_INJECT_FAILURE (PX4 failure injection; needs SYS_FAILURE_EN = 1): p1 FAILURE_UNIT, p2 FAILURE_TYPE,
+        p3 instance (1-based; 0 = all). Motors are supported (OK, OFF, and a degraded rotor at half thrust for any
+        other type); they act through SIM_ENGINE_FAIL / SIM_ENGINE_MUL, so the parameters show what was injected."""
+        if int(self.params["SYS_FAILURE_EN"]) != 1:
+            return Verdict(C.MAV_RESULT_DENIED, "Failure injection disabled: set SYS_FAILURE_EN to 1"), []
+        unit, kind, inst = int(c.p[0]), int(c.p[1]), int(c.p[2])
+        if unit != C.FAILURE_UNIT_SYSTEM_MOTOR:
+            return Verdict(C.MAV_RESULT_UNSUPPORTED, f"Failure injection: unit {unit} not simulated"), []
+        if not 0 <= inst <= 6:
+            return Verdict(C.MAV_RESULT_DENIED, f"Failure injection: no motor {inst}"), []
+        bits = 0b111111 if inst == 0 else 1 << (inst - 1)
+        mask = int(self.params["SIM_ENGINE_FAIL"])
+        if kind == C.FAILURE_TYPE_OK:
+            mask &= ~bits
+            mul = float(self.params["SIM_ENGINE_MUL"])
+        else:
+            mask |= bits
+            mul = 0.0 if kind == C.FAILURE_TYPE_OFF else 0.5
+        for name, value in (("SIM_ENGINE_MUL", mul), ("SIM_ENGINE_FAIL", mask)):
+            res = self.params.set(name, value)
+            if not res.ok:
+                return Verdict(C.MAV_RESULT_DENIED, f"Failure injection: {res.reason}"), []
+        return Verdict(C.MAV_RESULT_ACCEPTED), []
+
     def _cmd_set_mission_current(self, c: _Cmd, now: float, link: int):
         seq = int(c.p[0]) if _finite(c.p[0]) else -2
         reset = c.p[1] == 1.0
@@ -731,6 +757,8 @@ class MavlinkVehicle:
     def _sys_status(self, now: float) -> Any:
         ap = self.ap
         health = _SENSORS | C.MAV_SYS_STATUS_GEOFENCE
+        if np.any(ap.loop.health < 1.0):
+            health &= ~C.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS  # a failed or degraded rotor
         if ap.prearm_ok:
             health |= C.MAV_SYS_STATUS_PREARM_CHECK
         present = enabled = _SENSORS | C.MAV_SYS_STATUS_PREARM_CHECK

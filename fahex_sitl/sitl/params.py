@@ -131,6 +131,7 @@ def build_param_store(vehicle: VehicleConfig, *, sysid: int, speedup: float, con
     d("SIM_ENGINE_FAIL", INT32, 0, min=0, max=63, description="bitmask of failed rotors (bit 0 = rotor 1)")
     d("SIM_ENGINE_MUL", REAL32, 0.0, min=0.0, max=1.0, unit="",
       description="thrust multiplier of the rotors in SIM_ENGINE_FAIL")
+    d("SYS_FAILURE_EN", INT32, 0, min=0, max=1, description="1: accept MAV_CMD_INJECT_FAILURE (PX4)")
     # ---- vehicle and controller (fully actuated specifics)
     d("FAH_FLAT_LIM", REAL32, float(flat_limit), min=0.0, max=2.4, unit="N",
       description="lateral force used before banking (force-first split)")

@@ -532,8 +532,13 @@ class Autopilot:
         if not np.array_equal(health, self.loop.health):
             self.loop.set_rotor_health(health)
             if mask:
-                self._say(f"SIM: rotors {[i + 1 for i in range(6) if mask & (1 << i)]} at {mul:.0%} thrust",
-                          M.MAV_SEVERITY_WARNING)
+                failed = [i + 1 for i in range(6) if mask & (1 << i)]
+                self._say(f"SIM: rotors {failed} at {mul:.0%} thrust", M.MAV_SEVERITY_WARNING)
+                # five rotors cannot make every wrench (full actuation is lost, yaw goes first): land now
+                if mul < 0.5 and self.armed and self.airborne and self.mode != FlightMode.LAND:
+                    self.failsafe = True
+                    self._say(f"Failsafe: rotor {failed} failure, landing", M.MAV_SEVERITY_CRITICAL)
+                    self._set_mode(FlightMode.LAND)
 
     def _set_speed(self, speed: float) -> None:
         self._speed_h = min(max(float(speed), 0.1), float(self.params["MPC_XY_VEL_MAX"]))
