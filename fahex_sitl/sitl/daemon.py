@@ -34,6 +34,7 @@ Stopping
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import select
@@ -41,6 +42,7 @@ import signal
 import socket
 import struct
 import sys
+import time
 import traceback
 from collections import Counter
 from dataclasses import dataclass, field
@@ -107,6 +109,7 @@ class DaemonConfig:
     stats_json: Path | None = None
     quiet: bool = False
     rerun: str | None = None
+    signing: bytes | None = None
 
     @property
     def sysid(self) -> int:
@@ -134,6 +137,22 @@ class TlogWriter:
         if not self._f.closed:
             self._f.flush()
             self._f.close()
+
+
+def signing_timestamp() -> int:
+    """MAVLink signing time: 10 µs units since 2015-01-01 00:00 UTC."""
+    return int((time.time() - 1420070400.0) * 1e5)
+
+
+def signing_key(text: str) -> bytes:
+    """A 32-byte key from 64 hex digits, or SHA-256 of a passphrase (as MAVProxy's ``signing setup``)."""
+    t = text.strip()
+    if len(t) == 64:
+        try:
+            return bytes.fromhex(t)
+        except ValueError:
+            pass
+    return hashlib.sha256(t.encode()).digest()
 
 
 class UdpLink:
@@ -165,6 +184,23 @@ class UdpLink:
 
     def fileno(self) -> int:
         return self.sock.fileno()
+
+    def set_signing(self, key: bytes, timestamp: int | None = None) -> None:
+        """MAVLink 2 signing (devguide message_signing.md): sign everything sent, accept only correctly signed
+        packets with increasing timestamps (pymavlink's checks: a new stream at most one minute old)."""
+        ts = signing_timestamp() if timestamp is None else int(timestamp)
+        self.tx.signing.secret_key = key
+        self.tx.signing.sign_outgoing = True
+        self.tx.signing.link_id = self.index & 0xFF
+        self.tx.signing.timestamp = max(ts, self.tx.signing.timestamp)
+        self.rx.signing.secret_key = key
+        self.rx.signing.timestamp = max(ts, self.rx.signing.timestamp)
+        self.rx.signing.allow_unsigned_callback = lambda _mav, _msgid: False
+
+    def signing_counters(self) -> dict:
+        sg = self.rx.signing
+        return {"signing_good": sg.goodsig_count, "signing_bad": sg.badsig_count,
+                "signing_rejected": sg.reject_count}
 
     def receive(self, now: float, limit: int = 256) -> list[tuple[tuple[str, int], bytes]]:
         """Datagrams waiting on the socket (at most ``limit``); their senders become peers."""
@@ -291,6 +327,9 @@ class SitlDaemon:
         self.frame = LocalFrame(GeoPoint(cfg.home.lat_deg, cfg.home.lon_deg, cfg.home.alt_m))
         self.autopilot = Autopilot(self.loop, self.params, self.frame)
         self.links = [UdpLink(i, lc, cfg.sysid) for i, lc in enumerate(cfg.links)]
+        if cfg.signing is not None:
+            for ln in self.links:
+                ln.set_signing(cfg.signing)
         self.mav = MavlinkVehicle(self.autopilot, self.params, self.clock, sysid=cfg.sysid,
                                   n_links=len(self.links))
         if cfg.mission is not None:
@@ -353,6 +392,9 @@ class SitlDaemon:
                     self.counters["rx_msgs"] += 1
                     if self.tlog is not None:
                         self.tlog.write(msg.get_msgbuf())
+                    if kind == "SETUP_SIGNING" and msg.target_system in (self.cfg.sysid, 0):
+                        self._setup_signing(msg)
+                        continue
                     try:
                         outs = self.mav.handle(msg, now, ln.index)
                     except Exception:  # noqa: BLE001 - never crash on one message; say what happened
@@ -360,6 +402,22 @@ class SitlDaemon:
                         self._show_error(f"while handling {kind}:\n{traceback.format_exc()}")
                         continue
                     self._dispatch(outs, now)
+
+    def _setup_signing(self, msg: Any) -> None:
+        """SETUP_SIGNING: a new key for every link (an all-zero key turns signing off). Once signing is on, only a
+        correctly signed SETUP_SIGNING gets here: the parser has already rejected the rest."""
+        key = bytes(msg.secret_key)
+        if not any(key):
+            for ln in self.links:
+                ln.tx.signing.secret_key = None
+                ln.tx.signing.sign_outgoing = False
+                ln.rx.signing.secret_key = None
+            self.log("signing off (SETUP_SIGNING with a zero key)")
+            return
+        for ln in self.links:
+            ln.set_signing(key, int(msg.initial_timestamp) or None)
+        self.counters["setup_signing"] += 1
+        self.log("signing on (SETUP_SIGNING)")
 
     def describe_links(self) -> str:
         parts = []
@@ -438,6 +496,9 @@ class SitlDaemon:
             for ln in self.links:
                 for k, v in ln.counters.items():
                     counters[f"{ln.cfg.name}_{k}"] = counters.get(f"{ln.cfg.name}_{k}", 0) + v
+                if ln.rx.signing.secret_key is not None:
+                    for k, v in ln.signing_counters().items():
+                        counters[k] = counters.get(k, 0) + v
             counters.update({f"mav_{k}": v for k, v in mav.counters.items()})
             counters["pacer_overruns"] = self.pacer.overruns
             summary = RunSummary(reason, float(loop.t), wall, counters)
@@ -457,6 +518,24 @@ class SitlDaemon:
 
 
 # ---- command line ------------------------------------------------------------------------------------------------
+def _signing_from_args(args) -> bytes | None:
+    if args.signing_key is not None and args.signing_key_file is not None:
+        raise ConfigError("--signing-key", "", "give --signing-key or --signing-key-file, not both")
+    if args.signing_key_file is not None:
+        try:
+            text = Path(args.signing_key_file).read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ConfigError(str(args.signing_key_file), "", f"cannot read the signing key ({exc.strerror})") from None
+        if not text.strip():
+            raise ConfigError(str(args.signing_key_file), "", "the signing key file is empty")
+        return signing_key(text)
+    if args.signing_key is not None:
+        if not args.signing_key.strip():
+            raise ConfigError("--signing-key", "", "empty key")
+        return signing_key(args.signing_key)
+    return None
+
+
 def add_run_parser(sub) -> argparse.ArgumentParser:
     """Register ``fahex-sitl run`` on an argparse sub-parser collection."""
     p = sub.add_parser("run", help="run the SITL: a MAVLink vehicle on UDP (PX4 hexarotor)",
@@ -489,6 +568,11 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of sensor noise and turbulence")
     p.add_argument("--stats-json", type=Path, default=None, help="write the run summary as JSON at exit")
     p.add_argument("--quiet", action="store_true", help="no start-up and summary lines on stderr")
+    p.add_argument("--signing-key", type=str, default=None, metavar="KEY",
+                   help="MAVLink 2 signing: 64 hex digits, or a passphrase (key = SHA-256, as MAVProxy's 'signing "
+                        "setup'); unsigned, wrongly signed and replayed packets are then rejected and counted")
+    p.add_argument("--signing-key-file", type=Path, default=None, metavar="FILE",
+                   help="the same, read from a file (keeps the key off the command line)")
     p.add_argument("--rerun", type=str, default=None, metavar="SINK",
                    help="live rerun view: 'spawn' (start a viewer), a rerun+http:// address, or FILE.rrd")
     p.set_defaults(func=cmd_run)
@@ -534,7 +618,8 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
                         vehicle=args.vehicle, controllers=args.controllers,
                         mission=args.mission, tlog=args.tlog,
                         duration_s=args.duration, params=tuple(params), seed=int(args.seed),
-                        stats_json=args.stats_json, quiet=bool(args.quiet), rerun=args.rerun)
+                        stats_json=args.stats_json, quiet=bool(args.quiet), rerun=args.rerun,
+                        signing=_signing_from_args(args))
 
 
 def cmd_run(args: argparse.Namespace) -> int:
