@@ -78,7 +78,12 @@ def build_param_store(vehicle: VehicleConfig, *, sysid: int, speedup: float, con
     d("NAV_RCL_ACT", INT32, 2, min=0, max=6, description="RC loss action (no RC: unused)")
     # ---- battery
     d("BAT1_SOURCE", INT32, 0, min=-1, max=2, description="battery source: power module (simulated)")
-    d("COM_LOW_BAT_ACT", INT32, 0, min=0, max=3, description="low-battery action (0: warning only)")
+    d("COM_LOW_BAT_ACT", INT32, 0, min=0, max=3,
+      description="battery failsafe at BAT_CRIT_THR: 0 warning only, 1 Return, 2 Land, 3 Return (Land at BAT_EMERGEN_THR)")
+    d("BAT_LOW_THR", REAL32, 0.15, min=0.05, max=0.5, unit="", description="low-battery warning (state of charge)")
+    d("BAT_CRIT_THR", REAL32, 0.07, min=0.03, max=0.3, unit="", description="critical battery (state of charge)")
+    d("BAT_EMERGEN_THR", REAL32, 0.05, min=0.0, max=0.2, unit="", description="emergency battery (state of charge)")
+    d("SIM_BATT_CAP_AH", REAL32, 5.0, min=0.01, max=100.0, unit="Ah", description="simulated pack capacity")
     # ---- takeoff, mission, RTL, landing
     d("MIS_TAKEOFF_ALT", REAL32, 2.5, min=0.5, max=500.0, unit="m",
       description="takeoff altitude above home (NAV_TAKEOFF with NaN altitude, MAVSDK takeoff)")

@@ -372,6 +372,7 @@ class Autopilot:
         self.airborne = False
         self.landed_state = M.MAV_LANDED_STATE_ON_GROUND
         self.battery = Battery()
+        self._battery_level = 0
         self.failsafe = False
         # mission
         self.mission = Mission()
@@ -1195,6 +1196,38 @@ class Autopilot:
         if self.mode != target:
             self._set_mode(target)
 
+    def _battery_failsafe(self) -> None:
+        """PX4-style battery failsafe: a warning at BAT_LOW_THR; at BAT_CRIT_THR the action of COM_LOW_BAT_ACT
+        (1 Return, 2 Land, 3 Return then Land at BAT_EMERGEN_THR); each level announced once."""
+        p = self.params
+        cap = float(p["SIM_BATT_CAP_AH"]) * 1000.0
+        if cap != self.battery.capacity_mah:
+            self.battery.capacity_mah = cap
+        soc = self.battery.remaining
+        level = 0
+        for lvl, name in ((1, "BAT_LOW_THR"), (2, "BAT_CRIT_THR"), (3, "BAT_EMERGEN_THR")):
+            if soc <= float(p[name]):
+                level = lvl
+        if level <= self._battery_level:
+            if soc > float(p["BAT_LOW_THR"]):
+                self._battery_level = 0  # recharged (reset or a new pack)
+            return
+        self._battery_level = level
+        label = {1: "low", 2: "critical", 3: "emergency"}[level]
+        act = int(p["COM_LOW_BAT_ACT"])
+        target = None
+        if self.armed and self.airborne and level >= 2:
+            if act == 1 or (act == 3 and level == 2):
+                target = FlightMode.RTL
+            elif act == 2 or (act == 3 and level == 3):
+                target = FlightMode.LAND
+        what = f", {target.value}" if target is not None else ""
+        self._say(f"Battery {label}: {soc:.0%} remaining{what}",
+                  M.MAV_SEVERITY_WARNING if level == 1 else M.MAV_SEVERITY_CRITICAL)
+        if target is not None and self.mode != target:
+            self.failsafe = True
+            self._set_mode(target)
+
     # ---- update --------------------------------------------------------------------------------------------------
     def update(self, t_sim: float, wall: float) -> list[Event]:
         """Advance the state machines after the loop advanced to ``t_sim``; ``wall`` is the current wall time.
@@ -1212,6 +1245,7 @@ class Autopilot:
             self.battery.update(dt, st.rotor_thrust)
         else:
             self.battery.update(dt, np.zeros(6))
+        self._battery_failsafe()
         self._update_landed(st)
         mode = self.mode
         if mode == FlightMode.TAKEOFF:
