@@ -228,7 +228,15 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Speed figures (DESIGN.md §6)."""
+    """Speed figures (DESIGN.md §6); ``--soak``: memory growth and clock drift over hours of flight."""
+    if args.soak is not None:
+        from .soak import run_soak
+
+        data = run_soak(args.soak)
+        data.pop("daemon", None)
+        _emit(args, data, "\n".join(f"{k:32s} {v}" for k, v in data.items()))
+        return 0 if data["stop_reason"] == "sim_duration" and data["error_total"] == 0 \
+            and data["memory_growth_mb"] < 10.0 else 1
     from .bench import run_benchmarks
 
     data = run_benchmarks(quick=args.quick, design=args.design, sitl=not args.no_sitl)
@@ -308,6 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     p.add_argument("--design", action="store_true", help="also time the whole cascade design")
     p.add_argument("--no-sitl", action="store_true", help="skip the MAVLink/UDP benchmarks of the SITL daemon")
+    p.add_argument("--soak", type=float, nargs="?", const=1.0, default=None, metavar="HOURS",
+                   help="soak run instead: HOURS simulated hours of looping missions as fast as possible (default 1)")
     p.set_defaults(func=cmd_bench)
     from .sitl.daemon import add_run_parser
 

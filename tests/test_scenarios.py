@@ -145,3 +145,22 @@ def test_tick_path_never_imports_the_design_toolkit():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+def test_scheduled_rotor_failure_keeps_the_vehicle_upright():
+    # issue 7: failures scheduled from a scenario file; rotor 3 off at 5 s (measured: tilt 0.27 deg, 0.11 m)
+    r = run_file(MISSIONS / "rotor_failure_hover.yaml")
+    assert r.passed, r.failures
+    assert r.loop.health[2] == 0.0
+    yaw_rate = np.abs(r.loop.logged("omega_b")[:, 2])
+    assert yaw_rate[-1] > 1.0  # the yaw is given up first: it spins
+
+
+def test_scenario_failure_entries_are_validated(tmp_path):
+    from fahex_sitl.config import ConfigError
+    from fahex_sitl.scenarios.spec import load_scenario
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text((MISSIONS / "rotor_failure_hover.yaml").read_text().replace('unit: motor', 'unit: rates'))
+    with pytest.raises(ConfigError, match=r"failures\[0\].mode: 'off' does not apply to unit 'rates'"):
+        load_scenario(bad)

@@ -119,6 +119,16 @@ def _kick(loop: ClosedLoop, axis: int, value: float) -> None:
     y[L.CABLE_W] = w - (w @ q) * q
 
 
+def _fail(loop: ClosedLoop, f) -> None:
+    """Apply a scheduled failure (rotor health, or a measurement group of the cascade)."""
+    if f.unit == "motor":
+        health = loop.health.copy()
+        health[f.instance - 1] = {"off": 0.0, "degraded": 0.5, "ok": 1.0}[f.mode]
+        loop.set_rotor_health(health)
+    else:
+        loop.set_sensor_fault(f.unit, f.mode)
+
+
 def run_scenario(scn: Scenario, base_dir: str | Path = ".", *, vehicle: VehicleConfig | None = None,
                  perturbation: Perturbation | None = None, log: bool = True) -> ScenarioResult:
     """Fly ``scn`` and evaluate it."""
@@ -134,6 +144,8 @@ def run_scenario(scn: Scenario, base_dir: str | Path = ".", *, vehicle: VehicleC
     for d in scn.disturbances:
         if d.kind == "payload_kick":
             events.append((d.t_start, 2, d))
+    for f in scn.failures:
+        events.append((f.t, 3, f))
     events.sort(key=lambda e: (e[0], e[1]))
     wp_index, hold_until, reached_at = 0, None, []
     status = None
@@ -150,6 +162,8 @@ def run_scenario(scn: Scenario, base_dir: str | Path = ".", *, vehicle: VehicleC
                 loop.goto(ev.pos, math.radians(ev.yaw_deg))
             elif kind == 1:
                 loop.attitude(None if ev.roll_deg is None else math.radians(ev.roll_deg), math.radians(ev.pitch_deg))
+            elif kind == 3:
+                _fail(loop, ev)
             elif loop.p[L.P_PAY_ON]:
                 _kick(loop, AXES.index(ev.axis), ev.value)
             ei += 1

@@ -132,6 +132,17 @@ class Disturbance:
 
 
 @dataclass(frozen=True)
+class Failure:
+    """A failure at time ``t`` (as MAV_CMD_INJECT_FAILURE does it in the SITL): a rotor off or degraded, or a
+    measurement group stuck or garbage, or restored with ``mode: ok``."""
+
+    t: float = spec(unit="s", min=0.0)
+    unit: str = spec(choices=("motor", "position", "velocity", "attitude", "rates"))
+    mode: str = spec("off", choices=("off", "degraded", "ok", "stuck", "garbage"))
+    instance: int = spec(1, min=1, max=6, doc="rotor number (motor failures)")
+
+
+@dataclass(frozen=True)
 class PassCriteria:
     end: tuple[str, ...] = spec(("completed",), choices=("completed", "landed", "timeout", "diverged", "crashed"))
     max_pos_error: float | None = spec(None, unit="m", min=0.0)
@@ -160,6 +171,7 @@ class Scenario:
     waypoints: tuple[Waypoint, ...] = spec(())
     attitude: tuple[AttitudeSetpoint, ...] = spec(())
     disturbances: tuple[Disturbance, ...] = spec(())
+    failures: tuple[Failure, ...] = spec(())
     recovery_band: float = spec(0.1, unit="m", min=0.0, min_exclusive=True,
                                 doc="a disturbance is recovered from once the error stays within this band")
     metrics_after: float = spec(0.0, unit="s", min=0.0, doc="ignore the first seconds in the error metrics")
@@ -174,6 +186,10 @@ class Scenario:
         for i, d in enumerate(self.disturbances):
             if d.t_start > self.duration:
                 raise ValueError(f"disturbances[{i}].t_start: after the end of the run ({self.duration} s)")
+        for i, f in enumerate(self.failures):
+            motor = f.unit == "motor"
+            if motor != (f.mode in ("off", "degraded")) and f.mode != "ok":
+                raise ValueError(f"failures[{i}].mode: '{f.mode}' does not apply to unit '{f.unit}'")
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -26,9 +26,9 @@ Logs
     packet), flushed after every loop iteration so that a killed process leaves a readable file (pymavlink
     ``mavutil.mavlink_connection(PATH)``, ``mavlogdump.py``).
 Stopping
-    SIGINT/SIGTERM or ``--duration S`` (wall seconds) end the loop cleanly: logs closed, a summary line on stderr
-    (``--stats-json PATH`` writes it as JSON). A numerically diverged simulation ends the run too (reason
-    "diverged", exit status 1).
+    SIGINT/SIGTERM, ``--duration S`` (wall seconds) or ``--sim-duration S`` (simulated seconds) end the loop
+    cleanly: logs closed, a summary line on stderr (``--stats-json PATH`` writes it as JSON). A numerically
+    diverged simulation ends the run too (reason "diverged", exit status 1).
 """
 
 from __future__ import annotations
@@ -104,6 +104,7 @@ class DaemonConfig:
     mission: Path | None = None
     tlog: Path | None = None
     duration_s: float | None = None
+    sim_duration_s: float | None = None
     params: tuple[tuple[str, float], ...] = ()
     seed: int = 0
     stats_json: Path | None = None
@@ -457,6 +458,9 @@ class SitlDaemon:
                 if now >= deadline:
                     self._stop = "duration"
                     break
+                if cfg.sim_duration_s is not None and loop.t >= cfg.sim_duration_s - 0.5 * loop.dt:
+                    self._stop = "sim_duration"
+                    break
                 self._poll(now)
                 sp = float(self.params["SIM_SPEEDUP"])
                 if sp != self.pacer.speedup:
@@ -553,6 +557,8 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--mission", type=Path, default=None, help="preload a mission (QGC WPL 110 or .plan)")
     p.add_argument("--tlog", type=Path, default=None, help="write a MAVProxy-format .tlog of both directions")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S wall-clock seconds")
+    p.add_argument("--sim-duration", type=float, default=None, metavar="S",
+                   help="stop after S simulated seconds (soak runs)")
     p.add_argument("--listen", action="append", default=[], metavar="[HOST:]PORT",
                    help="server link: bind PORT and answer whoever talks (repeatable)")
     p.add_argument("--out", action="append", default=[], metavar="HOST:PORT",
@@ -614,10 +620,13 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
             raise ConfigError("--param", spec, "expected NAME=VALUE with a number") from None
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError("--duration", "", f"must be > 0 seconds, got {args.duration}")
+    if args.sim_duration is not None and not (math.isfinite(args.sim_duration) and args.sim_duration > 0):
+        raise ConfigError("--sim-duration", "", f"must be > 0 seconds, got {args.sim_duration}")
     return DaemonConfig(links=tuple(links), instance=n, speedup=float(args.speedup), home=home,
                         vehicle=args.vehicle, controllers=args.controllers,
                         mission=args.mission, tlog=args.tlog,
-                        duration_s=args.duration, params=tuple(params), seed=int(args.seed),
+                        duration_s=args.duration, sim_duration_s=args.sim_duration, params=tuple(params),
+                        seed=int(args.seed),
                         stats_json=args.stats_json, quiet=bool(args.quiet), rerun=args.rerun,
                         signing=_signing_from_args(args))
 

@@ -65,12 +65,16 @@ def run_ticks(n: int, t: float, y: np.ndarray, p: np.ndarray, h: float, steps: i
               M: np.ndarray, lb: np.ndarray, ub: np.ndarray, wv: np.ndarray, wu: np.ndarray, gamma: float,
               kt_eff: np.ndarray, wset: np.ndarray, ws, max_iter: int,
               work: np.ndarray, diag: np.ndarray, meas: np.ndarray, scratch: np.ndarray, out: np.ndarray,
-              d: np.ndarray, gust: np.ndarray, log: np.ndarray, log_row: int, stats: np.ndarray) -> float:
+              d: np.ndarray, gust: np.ndarray, log: np.ndarray, log_row: int, stats: np.ndarray,
+              faults: np.ndarray, held: np.ndarray) -> float:
     """Advance ``n`` control ticks from time ``t``; returns the new time.
 
     ``stats`` accumulates: [0] ticks with a saturated rotor, [1] max tilt (rad), [2] slack-cable steps,
     [3] max touchdown speed (m/s), [4] on-ground flag of the last step, [5] diverged (non-finite state).
     ``log`` (rows ≥ log_row + n, or 0 rows for no log) receives one row per tick.
+    ``faults`` (4,) is the state of the four measurement groups (position, velocity, attitude, rates): 0 healthy,
+    1 stuck (the last healthy value, kept in ``held`` (12,)), 2 garbage (uniform nonsense of ±10 units), 3 stuck
+    in x and y only (a lost GPS: the altitude still comes from the barometer).
     """
     dt = h * steps
     for k in range(n):
@@ -81,6 +85,15 @@ def run_ticks(n: int, t: float, y: np.ndarray, p: np.ndarray, h: float, steps: i
         for i in range(3):
             base[6 + i] = wind_mean[i] + turb[i] + gust[i]
         measure(y, sens_noise[k], sigma, meas)
+        for grp in range(4):
+            f = faults[grp]
+            for i in range(3 * grp, 3 * grp + 3):
+                if f == 0.0 or (f == 3.0 and i % 3 == 2):  # healthy (3: only the horizontal part is stuck)
+                    held[i] = meas[i]
+                elif f == 1.0 or f == 3.0:
+                    meas[i] = held[i]
+                else:
+                    meas[i] = 10.0 * (2.0 * ((sens_noise[k, i] * 7919.0) % 1.0) - 1.0)
         cascade_tick(meas, cmd, cst, dt, mass, g, thr, gui, rp, yw, M, lb, ub, wv, wu, gamma, kt_eff, wset, ws,
                      max_iter, scratch, out)
         omega = out[0:6]
@@ -266,6 +279,8 @@ class ClosedLoop:
         self.d = np.zeros(L.N_DIST)
         self.gust = np.zeros(3)
         self.stats = np.zeros(6)
+        self.faults = np.zeros(4)
+        self._held = np.zeros(N_MEAS)
         self.log = np.zeros((log_capacity, N_LOG))
         self.log_rows = 0
         self._zero_noise = np.zeros((0, N_MEAS))
@@ -282,6 +297,14 @@ class ClosedLoop:
         """Thrust multipliers per rotor (1 healthy, 0 off), seen by the plant and by the allocation."""
         self.health = np.clip(np.asarray(health, dtype=float), 0.0, 1.0)
         self._apply_health()
+
+    SENSOR_GROUPS = ("position", "velocity", "attitude", "rates")
+
+    def set_sensor_fault(self, group: str, mode: str) -> None:
+        """Corrupt a measurement group seen by the cascade: ``mode`` is ``"ok"``, ``"stuck"`` (frozen at its last
+        healthy value), ``"stuck_xy"`` (horizontal part only) or ``"garbage"`` (nonsense); ``group`` one of
+        :data:`SENSOR_GROUPS`."""
+        self.faults[self.SENSOR_GROUPS.index(group)] = {"ok": 0.0, "stuck": 1.0, "garbage": 2.0, "stuck_xy": 3.0}[mode]
 
     def set_wind(self, wind: WindConfig) -> None:
         self.wind = wind
@@ -355,7 +378,7 @@ class ClosedLoop:
                            sens, self.sigma, self.cmd, self.cst, self.vehicle.mass, self.vehicle.gravity,
                            *self.packs, self.M, self.lb_eff, self.ub_eff, self.wv, self.wu, o.gamma, self.kt_eff,
                            self.wset, self.ws, o.max_iter, self.work, self.diag, self.meas, self.scratch, self.out,
-                           self.d, self.gust, log, self.log_rows, self.stats)
+                           self.d, self.gust, log, self.log_rows, self.stats, self.faults, self._held)
         if log.shape[0]:
             self.log_rows += n
 

@@ -71,7 +71,8 @@ CAPABILITIES = (C.MAV_PROTOCOL_CAPABILITY_MISSION_INT | C.MAV_PROTOCOL_CAPABILIT
                 | C.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | C.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
                 | C.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | C.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-                | C.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
+                | C.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                | C.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE)   # fence plans upload, download and are enforced
 #: PX4-style version 1.15.0, official release (QGC's PX4 plugin wants >= 1.4.1 and a non-zero value).
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 0xFF
 DUPLICATE_WINDOW_S = 3.0
@@ -112,6 +113,16 @@ DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
 DATA_STREAM_GROUPS[C.MAV_DATA_STREAM_ALL] = tuple(sorted({i for g in DATA_STREAM_GROUPS.values() for i in g}))
 
 _MIN_INTERVAL_S = 0.002      # 500 Hz: the fastest a stream may be asked for
+#: SYS_STATUS health bits cleared while a measurement group is failed
+_SENSOR_HEALTH_BITS = {"rates": C.MAV_SYS_STATUS_SENSOR_3D_GYRO, "velocity": C.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+                       "attitude": C.MAV_SYS_STATUS_SENSOR_3D_MAG | C.MAV_SYS_STATUS_AHRS,
+                       "position": C.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE}
+
+#: failure units of MAV_CMD_INJECT_FAILURE that corrupt a measurement group of the cascade
+_SENSOR_FAILURE_GROUPS = {C.FAILURE_UNIT_SENSOR_GYRO: "rates", C.FAILURE_UNIT_SENSOR_ACCEL: "velocity",
+                          C.FAILURE_UNIT_SENSOR_MAG: "attitude", C.FAILURE_UNIT_SENSOR_BARO: "position",
+                          C.FAILURE_UNIT_SENSOR_GPS: "position"}
+
 _SENSORS = (C.MAV_SYS_STATUS_SENSOR_3D_GYRO | C.MAV_SYS_STATUS_SENSOR_3D_ACCEL | C.MAV_SYS_STATUS_SENSOR_3D_MAG
             | C.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | C.MAV_SYS_STATUS_SENSOR_GPS | C.MAV_SYS_STATUS_AHRS
             | C.MAV_SYS_STATUS_SENSOR_BATTERY | C.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
@@ -271,6 +282,7 @@ class MavlinkVehicle:
         for _ in range(n_links):
             self.add_link()
         self.counters: Counter = Counter()
+        self.signal_lost = False  # MAV_CMD_INJECT_FAILURE of the MAVLink signal
         self._peer_link: dict[tuple[int, int], int] = {}
         self._cmd_cache: dict[tuple, tuple[float, int]] = {}
         self._syncing = False
@@ -336,6 +348,11 @@ class MavlinkVehicle:
         if src == (self.sysid, self.compid):
             self.counters["rx_own"] += 1     # our own messages looped back (e.g. a broadcast address)
             return []
+        if self.signal_lost and not (kind in ("COMMAND_LONG", "COMMAND_INT")
+                                     and msg.command == C.MAV_CMD_INJECT_FAILURE
+                                     and int(msg.param1) == C.FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL):
+            self.counters["rx_dropped_signal_lost"] += 1
+            return []
         self._peer_link[src] = link
         self.counters["rx"] += 1
         handler = self._handlers.get(kind)
@@ -350,6 +367,10 @@ class MavlinkVehicle:
         """Periodic work: the autopilot's ``events``, mission/parameter timers, MISSION_CURRENT on change and the
         telemetry that is due."""
         out = self._convert(list(events) + self.ap.drain_events(), now)
+        if self.signal_lost:  # nothing goes out (the timers still run, so retries resume on restore)
+            self.counters["tx_dropped_signal_lost"] += len(out)
+            self.mission_server.tick(now)
+            return []
         for m in self.mission_server.tick(now):
             out.append(Out(self._route(m), m))
         out += self._sync_mission(now)
@@ -418,6 +439,8 @@ class MavlinkVehicle:
     def _on_plan(self, mission_type: int, plan: Mission) -> None:
         if mission_type == C.MAV_MISSION_TYPE_MISSION:
             self.ap.set_mission(plan)
+        elif mission_type == C.MAV_MISSION_TYPE_FENCE:
+            self.ap.set_fence(plan)
 
     def _on_current(self, seq: int) -> None:
         if not self._syncing:
@@ -673,11 +696,31 @@ class MavlinkVehicle:
 
     def _cmd_inject_failure(self, c: _Cmd, now: float, link: int):
         """MAV_CMD_INJECT_FAILURE (PX4 failure injection; needs SYS_FAILURE_EN = 1): p1 FAILURE_UNIT, p2 FAILURE_TYPE,
-        p3 instance (1-based; 0 = all). Motors are supported (OK, OFF, and a degraded rotor at half thrust for any
-        other type); they act through SIM_ENGINE_FAIL / SIM_ENGINE_MUL, so the parameters show what was injected."""
+        p3 instance (1-based; 0 = all).
+
+        - motors: OFF, any other failure type = half thrust, OK restores; through SIM_ENGINE_FAIL / SIM_ENGINE_MUL,
+          so the parameters show what was injected;
+        - gyro, accelerometer, magnetometer, barometer, GPS: the measurement the cascade uses (rates, velocity,
+          attitude, position) is frozen (OFF, STUCK) or replaced by nonsense (GARBAGE, WRONG); a lost GPS is
+          reported (SYS_STATUS, GPS_RAW_INT fix type) and the vehicle lands;
+        - MAVLink signal: OFF drops every message both ways (only this command, to restore it, still gets through).
+        Other units and types are UNSUPPORTED."""
         if int(self.params["SYS_FAILURE_EN"]) != 1:
             return Verdict(C.MAV_RESULT_DENIED, "Failure injection disabled: set SYS_FAILURE_EN to 1"), []
         unit, kind, inst = int(c.p[0]), int(c.p[1]), int(c.p[2])
+        if unit == C.FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL:
+            if kind not in (C.FAILURE_TYPE_OK, C.FAILURE_TYPE_OFF):
+                return Verdict(C.MAV_RESULT_UNSUPPORTED, "Failure injection: MAVLink signal OK or OFF only"), []
+            self.signal_lost = kind == C.FAILURE_TYPE_OFF
+            return Verdict(C.MAV_RESULT_ACCEPTED), []
+        group = _SENSOR_FAILURE_GROUPS.get(unit)
+        if group is not None:
+            mode = {C.FAILURE_TYPE_OK: "ok", C.FAILURE_TYPE_OFF: "stuck", C.FAILURE_TYPE_STUCK: "stuck",
+                    C.FAILURE_TYPE_GARBAGE: "garbage", C.FAILURE_TYPE_WRONG: "garbage"}.get(kind)
+            if mode is None:
+                return Verdict(C.MAV_RESULT_UNSUPPORTED, f"Failure injection: type {kind} not simulated"), []
+            self.ap.sensor_failure(group, mode, gps=unit == C.FAILURE_UNIT_SENSOR_GPS)
+            return Verdict(C.MAV_RESULT_ACCEPTED), []
         if unit != C.FAILURE_UNIT_SYSTEM_MOTOR:
             return Verdict(C.MAV_RESULT_UNSUPPORTED, f"Failure injection: unit {unit} not simulated"), []
         if not 0 <= inst <= 6:
@@ -756,9 +799,16 @@ class MavlinkVehicle:
 
     def _sys_status(self, now: float) -> Any:
         ap = self.ap
-        health = _SENSORS | C.MAV_SYS_STATUS_GEOFENCE
+        health = _SENSORS
+        if ap.fence_breach is None:
+            health |= C.MAV_SYS_STATUS_GEOFENCE   # MAVProxy says "fence breach" when this bit drops
         if np.any(ap.loop.health < 1.0):
             health &= ~C.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS  # a failed or degraded rotor
+        for grp, bit in _SENSOR_HEALTH_BITS.items():
+            if ap.loop.faults[ap.loop.SENSOR_GROUPS.index(grp)] != 0.0:
+                health &= ~bit
+        if ap.gps_failed:
+            health &= ~C.MAV_SYS_STATUS_SENSOR_GPS
         if ap.prearm_ok:
             health |= C.MAV_SYS_STATUS_PREARM_CHECK
         present = enabled = _SENSORS | C.MAV_SYS_STATUS_PREARM_CHECK
@@ -812,7 +862,8 @@ class MavlinkVehicle:
         v = st.vel_ned
         gs = math.hypot(v[0], v[1])
         cog = _cdeg(math.atan2(v[1], v[0])) if gs > 0.1 else _cdeg(st.yaw)
-        return M.MAVLink_gps_raw_int_message(self.clock.time_usec(now), C.GPS_FIX_TYPE_3D_FIX, lat, lon,
+        fix = C.GPS_FIX_TYPE_NO_FIX if ap.gps_failed else C.GPS_FIX_TYPE_3D_FIX
+        return M.MAVLink_gps_raw_int_message(self.clock.time_usec(now), fix, lat, lon,
                                              int(round(alt * 1000)), 70, 100, min(int(gs * 100), 65534), cog, 12,
                                              int(round(alt * 1000)), 300, 500, 100, 0, 0)
 

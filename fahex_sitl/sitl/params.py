@@ -118,7 +118,13 @@ def build_param_store(vehicle: VehicleConfig, *, sysid: int, speedup: float, con
       description="tilt limit of the guidance loop and of SET_ATTITUDE_TARGET")
     d("MPC_YAWRAUTO_MAX", REAL32, float(max_yaw_rate_deg), min=5.0, max=360.0, unit="deg/s",
       description="yaw rate limit of the reference generator")
-    d("GF_MAX_HOR_DIST", REAL32, 0.0, min=0.0, max=10000.0, unit="m", description="geofence (0: none)")
+    # ---- geofence (fence plan = MAV_MISSION_TYPE_FENCE; see fahex_sitl.sitl.geofence)
+    d("GF_ACTION", INT32, 2, min=0, max=5,
+      description="geofence breach action: 0 none, 1 warning, 2 Hold, 3 Return, 4 Terminate, 5 Land (PX4 default 2)")
+    d("GF_MAX_HOR_DIST", REAL32, 0.0, min=0.0, max=10000.0, unit="m",
+      description="geofence: max horizontal distance from home (0: off)")
+    d("GF_MAX_VER_DIST", REAL32, 0.0, min=0.0, max=10000.0, unit="m",
+      description="geofence: max height above home (0: off)")
     # ---- offboard and data-link failsafes
     d("COM_OF_LOSS_T", REAL32, 1.0, min=0.2, max=60.0, unit="s",
       description="offboard setpoint loss timeout (wall clock), then Hold")

@@ -63,6 +63,12 @@ Offboard (MAVLINK.md §9)
 GCS link loss (MAVLINK.md §11)
     Off by default (``NAV_DLL_ACT`` 0). With 1/2/3, once a GCS heartbeat has been seen, losing them for
     ``COM_DL_LOSS_T`` s (wall) while flying switches to Hold/Return/Land, once per loss, with a STATUSTEXT.
+Geofence (:mod:`fahex_sitl.sitl.geofence`)
+    The accepted FENCE plan (:meth:`Autopilot.set_fence`) plus ``GF_MAX_HOR_DIST``/``GF_MAX_VER_DIST`` (from home;
+    0 off) are checked at every update (not predictive: the position, not the braking point). ``fence_breach`` is
+    the reason while breached (SYS_STATUS clears the GEOFENCE health bit). Armed and airborne, a new breach says
+    "Geofence breach: <reason>" once and takes the ``GF_ACTION`` (0 none: silent, 1 warning only, 2 Hold (default,
+    as PX4), 3 Return, 4 Terminate: motors off, 5 Land); it re-arms once the vehicle is back inside.
 """
 
 from __future__ import annotations
@@ -82,6 +88,7 @@ from ..model import layout as L
 from ..model.rotation import quat_to_euler
 from ..model.wind import WindConfig
 from .geo import GeoPoint, LocalFrame
+from .geofence import Geofence
 
 __all__ = [
     "FlightMode", "MODE_CODES", "px4_custom_mode", "mode_from_px4", "mode_from_custom_mode", "base_mode_flags",
@@ -373,6 +380,7 @@ class Autopilot:
         self.landed_state = M.MAV_LANDED_STATE_ON_GROUND
         self.battery = Battery()
         self._battery_level = 0
+        self.gps_failed = False
         self.failsafe = False
         # mission
         self.mission = Mission()
@@ -399,6 +407,10 @@ class Autopilot:
         self._took_off = False
         self._gcs_seen: float | None = None
         self._gcs_lost = False
+        # geofence
+        self.fence = Geofence(frame)
+        self.fence_breach: str | None = None
+        self._fence_acted = False
         # offboard
         self._sp: _Setpoint | None = None
         self._sp_wall = -math.inf
@@ -1196,6 +1208,57 @@ class Autopilot:
         if self.mode != target:
             self._set_mode(target)
 
+    def sensor_failure(self, group: str, mode: str, gps: bool = False) -> None:
+        """Corrupt (``mode`` ``"stuck"`` / ``"garbage"``) or restore (``"ok"``) a measurement group of the cascade
+        (:meth:`ClosedLoop.set_sensor_fault`). A lost GPS is announced and, in the air, lands the vehicle: there is
+        no position to hold (PX4 falls back to a descent too)."""
+        self.loop.set_sensor_fault(group, "stuck_xy" if gps and mode == "stuck" else mode)
+        if gps:
+            self.gps_failed = mode != "ok"
+        if mode == "ok":
+            self._say(f"Sensor {group}{' (GPS)' if gps else ''} restored")
+            return
+        self._say(f"Sensor failure: {group}{' (GPS)' if gps else ''} {mode}", M.MAV_SEVERITY_CRITICAL)
+        if gps and self.armed and self.airborne and self.mode != FlightMode.LAND:
+            self.failsafe = True
+            self._say("Failsafe: no position, landing", M.MAV_SEVERITY_CRITICAL)
+            self._set_mode(FlightMode.LAND)
+
+    def set_fence(self, plan) -> list[str]:
+        """A FENCE plan was accepted (or cleared); returns the problems found building it (skipped items)."""
+        self.fence = Geofence.from_plan(plan, self.frame)
+        self._fence_acted = False
+        for problem in self.fence.problems:
+            self._say(f"Geofence: {problem}", M.MAV_SEVERITY_WARNING)
+        return self.fence.problems
+
+    def _update_geofence(self) -> None:
+        p = self.params
+        self.fence_breach = reason = self.fence.breached_ned(
+            self.state.pos_ned, self.home_ned, max_hor_m=float(p["GF_MAX_HOR_DIST"]),
+            max_ver_m=float(p["GF_MAX_VER_DIST"]))
+        if reason is None:
+            self._fence_acted = False
+            return
+        if self._fence_acted or not (self.armed and self.airborne):
+            return
+        self._fence_acted = True
+        act = int(p["GF_ACTION"])
+        if act == 0:
+            return
+        if act == 4:
+            self._say(f"Geofence breach: {reason}, Terminate", M.MAV_SEVERITY_EMERGENCY)
+            self.failsafe = True
+            self.disarm(force=True, reason="flight termination (geofence)")
+            return
+        target = {2: FlightMode.HOLD, 3: FlightMode.RTL, 5: FlightMode.LAND}.get(act)
+        what = f", {target.value}" if target is not None else ""
+        self._say(f"Geofence breach: {reason}{what}", M.MAV_SEVERITY_CRITICAL)
+        if target is not None:
+            self.failsafe = True
+            if self.mode != target or target == FlightMode.HOLD:
+                self._set_mode(target)   # Hold again: brake at the current braking point
+
     def _battery_failsafe(self) -> None:
         """PX4-style battery failsafe: a warning at BAT_LOW_THR; at BAT_CRIT_THR the action of COM_LOW_BAT_ACT
         (1 Return, 2 Land, 3 Return then Land at BAT_EMERGEN_THR); each level announced once."""
@@ -1259,6 +1322,7 @@ class Autopilot:
         elif mode == FlightMode.OFFBOARD:
             self._update_offboard()
         self._update_link_loss()
+        self._update_geofence()
         self._update_disarm()
         self._update_landed_state()
         return self.drain_events()
