@@ -18,7 +18,7 @@ from scipy.linalg import expm
 from .loops import GeneralizedPlant
 from .lti import StateSpace
 
-__all__ = ["LoopClosure", "close_loop", "sensitivities", "bandwidth", "bandwidth_t", "loop_margins", "damping",
+__all__ = ["LoopClosure", "close_loop", "sensitivities", "bandwidth", "bandwidth_t", "lateral_wiring", "loop_margins", "damping",
            "CascadeModes", "cascade_modes"]
 
 
@@ -170,6 +170,35 @@ class CascadeModes:
         return float(np.min(damping(self.poles)))
 
 
+def lateral_wiring(u_gui: np.ndarray, lateral_mode: str, mass: float, g: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """How the guidance outputs reach the allocation and the roll/pitch loop, linearised at hover.
+
+    ``u_gui`` (4, n): the guidance outputs [F_x, F_y, φ_ref, θ_ref] as linear maps of a closed-loop state whose
+    first 12 entries are the rigid-body states ``[ξ, v, μ, Ω]``. Returns the lateral force maps ``fx``, ``fy`` (n,)
+    and the roll/pitch controller's input map ``[φ_ref − φ, θ_ref − θ, p, q]`` (4, n). ``'paper'``: forces to the
+    allocation and angle references to the inner loop (Fig. 2); ``'force_first'``: the runtime's small-signal split,
+    the whole lateral acceleration as force, level references.
+    """
+    n = u_gui.shape[1]
+    if lateral_mode == "paper":
+        fx, fy, phi_r, theta_r = u_gui[0], u_gui[1], u_gui[2], u_gui[3]
+    elif lateral_mode == "force_first":
+        fx = u_gui[0] - mass * g * u_gui[3]
+        fy = u_gui[1] + mass * g * u_gui[2]
+        phi_r = theta_r = np.zeros(n)
+    else:
+        raise ValueError(f"lateral_mode must be 'force_first' or 'paper', got {lateral_mode!r}")
+    e_rp = np.zeros((4, n))
+    e_rp[0] = phi_r
+    e_rp[0, 6] -= 1.0
+    e_rp[1] = theta_r
+    e_rp[1, 7] -= 1.0
+    e_rp[2, 9] = 1.0
+    e_rp[3, 10] = 1.0
+    return fx, fy, e_rp
+
+
 def _zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     n, m = a.shape[0], b.shape[1]
     big = np.zeros((n + m, n + m))
@@ -243,22 +272,7 @@ def cascade_modes(vehicle, artifacts: dict, *, lateral_mode: str = "paper",
 
     u_thr = out_map("thrust", pad(e_thr))
     u_gui = out_map("guidance", pad(e_gui))
-    if lateral_mode == "paper":
-        fx, fy = u_gui[0], u_gui[1]
-        phi_r, theta_r = u_gui[2], u_gui[3]
-    elif lateral_mode == "force_first":
-        fx = u_gui[0] - m * g * u_gui[3]
-        fy = u_gui[1] + m * g * u_gui[2]
-        phi_r = theta_r = np.zeros(n_all)
-    else:
-        raise ValueError(lateral_mode)
-    e_rp = np.zeros((4, n_all))
-    e_rp[0] = phi_r
-    e_rp[0, 6] -= 1.0
-    e_rp[1] = theta_r
-    e_rp[1, 7] -= 1.0
-    e_rp[2, 9] = 1.0
-    e_rp[3, 10] = 1.0
+    fx, fy, e_rp = lateral_wiring(u_gui, lateral_mode, m, g)
     u_rp = out_map("rollpitch", e_rp)
     u_yaw = out_map("yaw", pad(e_yaw))
     w_cmd = np.vstack([fx, fy, u_thr[0], u_rp[0], u_rp[1], u_yaw[0]])  # (6, n_all)

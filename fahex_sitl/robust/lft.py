@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..design.analysis import lateral_wiring
 from ..design.lti import StateSpace
 from .mu import Block
 
@@ -168,21 +169,7 @@ def _controller_maps(artifacts: dict, n_all: int, mass_model: float, g: float, l
 
     u_thr = out_map("thrust")
     u_gui = out_map("guidance")
-    if lateral_mode == "paper":
-        fx, fy, phi_r, theta_r = u_gui[0], u_gui[1], u_gui[2], u_gui[3]
-    elif lateral_mode == "force_first":
-        fx = u_gui[0] - mass_model * g * u_gui[3]
-        fy = u_gui[1] + mass_model * g * u_gui[2]
-        phi_r = theta_r = np.zeros(n_all)
-    else:
-        raise ValueError(f"lateral_mode must be 'force_first' or 'paper', got {lateral_mode!r}")
-    e_rp = np.zeros((4, n_all))
-    e_rp[0] = phi_r
-    e_rp[0, 6] -= 1.0
-    e_rp[1] = theta_r
-    e_rp[1, 7] -= 1.0
-    e_rp[2, 9] = 1.0
-    e_rp[3, 10] = 1.0
+    fx, fy, e_rp = lateral_wiring(u_gui, lateral_mode, mass_model, g)
     e_maps["rollpitch"] = e_rp
     u_rp = out_map("rollpitch")
     u_yaw = out_map("yaw")
