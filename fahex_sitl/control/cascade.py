@@ -65,11 +65,20 @@ def pack_controller(A, B, C, D, L, low, high) -> np.ndarray:
 
 
 @njit(cache=True)
+def _layout(pk: np.ndarray) -> tuple[int, int, int, int, int, int, int, int]:
+    """Sizes and offsets of a packed controller: n, n_in, n_out and where A, B, C, D, L, the limits start."""
+    n, ni, no = int(pk[0]), int(pk[1]), int(pk[2])
+    ob = 3 + n * n
+    oc = ob + n * ni
+    od = oc + no * n
+    ol = od + no * ni
+    return n, ni, no, ob, oc, od, ol, ol + n * no
+
+
+@njit(cache=True)
 def ss_output(pk: np.ndarray, x: np.ndarray, x0: int, e: np.ndarray, u: np.ndarray) -> None:
     """``u = C x + D e`` for the packed controller ``pk`` whose state is ``x[x0:x0+n]``."""
-    n, ni, no = int(pk[0]), int(pk[1]), int(pk[2])
-    oc = 3 + n * n + n * ni
-    od = oc + no * n
+    n, ni, no, _, oc, od, _, _ = _layout(pk)
     for i in range(no):
         s = 0.0
         for j in range(n):
@@ -82,21 +91,16 @@ def ss_output(pk: np.ndarray, x: np.ndarray, x0: int, e: np.ndarray, u: np.ndarr
 @njit(cache=True)
 def ss_limits(pk: np.ndarray, i: int) -> tuple[float, float]:
     """Output ``i``'s saturation (low, high)."""
-    n, ni, no = int(pk[0]), int(pk[1]), int(pk[2])
-    ol = 3 + n * n + n * ni + no * n + no * ni + n * no
-    return pk[ol + i], pk[ol + no + i]
+    no, olim = int(pk[2]), _layout(pk)[7]
+    return pk[olim + i], pk[olim + no + i]
 
 
 @njit(cache=True)
 def ss_advance(pk: np.ndarray, x: np.ndarray, x0: int, e: np.ndarray, u: np.ndarray, u_sat: np.ndarray,
                tmp: np.ndarray) -> None:
     """``x ← A x + B e + L (u_sat − u)`` (observer-form anti-windup)."""
-    n, ni, no = int(pk[0]), int(pk[1]), int(pk[2])
+    n, ni, no, ob, _, _, ol, _ = _layout(pk)
     oa = 3
-    ob = oa + n * n
-    oc = ob + n * ni
-    od = oc + no * n
-    ol = od + no * ni
     for i in range(n):
         s = 0.0
         for j in range(n):

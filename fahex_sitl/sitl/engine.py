@@ -22,6 +22,7 @@ from ..model import layout as L
 from ..model.dynamics import new_workspace, rk4_step
 from ..model.geometry import effectiveness_matrix
 from ..model.params import WinchProfile, initial_state, pack_params
+from ..model.rotation import quat_to_euler
 from ..model.sensors import N_MEAS, measure
 from ..model.vehicle import VehicleConfig
 from ..model.wind import WindConfig, gust_sum, turbulence_update
@@ -130,7 +131,7 @@ def run_ticks(n: int, t: float, y: np.ndarray, p: np.ndarray, h: float, steps: i
             for i in range(6):
                 r[c + i] = y[i]
             c += 6
-            r[c], r[c + 1], r[c + 2] = _euler(qw, qx, qy, qz)
+            r[c], r[c + 1], r[c + 2] = quat_to_euler(qw, qx, qy, qz)
             c += 3
             for i in range(3):
                 r[c + i] = y[10 + i]
@@ -164,13 +165,6 @@ def run_ticks(n: int, t: float, y: np.ndarray, p: np.ndarray, h: float, steps: i
                 r[c + i] = out[CL.O_GUID + i]
     return t
 
-
-
-@njit(cache=True)
-def _euler(qw, qx, qy, qz):
-    roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-    s = min(1.0, max(-1.0, 2.0 * (qw * qy - qz * qx)))
-    return roll, math.asin(s), math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 @dataclass(frozen=True)
