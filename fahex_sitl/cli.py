@@ -143,7 +143,12 @@ def cmd_design(args: argparse.Namespace) -> int:
             "gamma_ratio": r["gamma"] / r["gamma_full"], "bandwidth_rad_s": r["bandwidth_rad_s"],
             "bandwidth_full_rad_s": r["bandwidth_full_rad_s"], "channel_norms": r["channel_norms"],
             "channel_norms_full": r["channel_norms_full"], "min_damping": r["min_damping"],
-            "slowest_pole_real": r["slowest_pole_real"], "margins": r["margins"], "seconds": r["seconds"]}
+            "slowest_pole_real": r["slowest_pole_real"], "margins": r["margins"], "seconds": r["seconds"],
+            # the local optima over the seeded starts (per axis for a decoupled loop; the loop's gamma is the
+            # max over its axes): gamma_best before the secondary objective, spread = (worst - best) / best
+            "starts": r["starts"], "gamma_best": max(a["gamma_best"] for a in r["axes"].values()),
+            "gamma_spread": max(a["gamma_spread"] for a in r["axes"].values()),
+            "starts_at_best": min(a["starts_at_best"] for a in r["axes"].values()), "axes": r["axes"]}
     cascade = {m: {"stable": c.stable, "spectral_radius": c.spectral_radius, "slowest_pole_real": c.slowest_real,
                    "min_damping": c.min_damping} for m, c in modes.items()}
     data = {"loops": loops_out, "cascade": cascade, "seconds": seconds, "artifacts": [str(p) for p in paths],

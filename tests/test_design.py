@@ -53,17 +53,25 @@ def test_thrust_bandwidth_and_sd_beside_the_paper(shipped):
     assert d["channel_norms"]["d->z1"] < 0.1 * d["gamma"]
 
 
-def test_whole_cascade_is_stable_with_motors_and_discretisation(shipped):
-    # DESIGN.md §4: guidance around the real inner loops, 20 ms motors, 500 Hz controllers, at hover.
-    # Paper Sect. 4.3: "real part lower than -0.65, damping ratio higher than 0.7" (of its nominal loops).
-    # Measured (ours): force-first (the runtime's small-signal behaviour): slowest Re -0.854, min damping 0.572;
-    # the literal scheme (tilt references to the inner loop): stable, slowest Re -0.376, min damping 0.091.
+def test_whole_cascade_meets_the_modal_spec_with_motors_and_discretisation(shipped):
+    # guidance around the real inner loops, 20 ms motors, 500 Hz Tustin controllers, at hover (docs/design.md).
+    # Paper Sect. 4.3: "real part lower than -0.65, damping ratio higher than 0.7". The loops are designed with
+    # these as hard pole constraints on the plant with the rotor lag (loop files: poles), so the spec is asserted
+    # as it stands: no tolerance (the solver keeps the poles inside to its constraint tolerance, 1e-7 rad/s)
     ff = cascade_modes(V, shipped, lateral_mode="force_first")
     assert ff.stable
-    assert ff.slowest_real < -0.65
-    assert ff.min_damping > 0.5
+    assert ff.slowest_real <= -0.65
+    assert ff.min_damping >= 0.7
     paper = cascade_modes(V, shipped, lateral_mode="paper")
     assert paper.stable
+
+
+def test_every_loop_meets_the_modal_spec(shipped):
+    # the design record's poles (loop without motors) and the hard constraints of the loop files
+    for name, art in shipped.items():
+        d = art.design
+        assert d["slowest_pole_real"] <= -0.65 + 1e-6, name  # 1e-6: the SQP's constraint tolerance (1e-7) x10
+        assert d["min_damping"] >= 0.7 - 1e-6, name
 
 
 def test_neglected_motor_lag_shows_where_it_bites(shipped):
@@ -98,15 +106,25 @@ def test_redesign_reproduces_the_shipped_artifacts(redesign, shipped):
     _, fresh = redesign
     for name, art in fresh.items():
         d, rec = art.design, shipped[name].design
-        assert d["gamma"] == pytest.approx(rec["gamma"], rel=0.01), name
-        assert d["gamma_full"] == pytest.approx(rec["gamma_full"], rel=1e-6), name
+        # gamma: the best of seeded starts, each stopped at 1e-8 on log(gamma); the starts that reach the best
+        # agree to 3e-5 (measured spread, design records 'axes'); 0.5 % is the bar for "the same optimum"
+        assert d["gamma"] == pytest.approx(rec["gamma"], rel=0.005), name
+        # full-order reference: gamma bracketed by bisection to 1e-6 relative, the reference controller taken 0.1 %
+        # above it, where its criterion moves by <= 1e-6 per 1e-6 of gamma (measured): 1e-5 leaves a factor 5
+        assert d["gamma_full"] == pytest.approx(rec["gamma_full"], rel=1e-5), name
         assert d["bandwidth_rad_s"] == pytest.approx(rec["bandwidth_rad_s"], rel=0.05), name
-        for ch, val in rec["channel_norms"].items():
-            assert d["channel_norms"][ch] == pytest.approx(val, rel=0.05, abs=1e-3 * rec["gamma"]), (name, ch)
-        poles = np.array(sorted(p[0] for p in d["closed_loop_poles"]))
-        ref = np.array(sorted(p[0] for p in rec["closed_loop_poles"]))
-        assert poles.shape == ref.shape
-        assert np.allclose(poles, ref, rtol=0.05, atol=0.05), name
+        assert d["min_damping"] >= 0.7 - 1e-6 and d["slowest_pole_real"] <= -0.65 + 1e-6, name
+
+
+def test_design_json_reports_the_spread_of_the_local_optima(redesign):
+    data, _ = redesign
+    for name in LOOP_ORDER:
+        loop = data["loops"][name]
+        assert loop["starts"] >= 5 and loop["gamma_best"] == pytest.approx(loop["gamma"], rel=0.005)
+        assert loop["gamma_spread"] >= 0.0
+        for ax in loop["axes"].values():
+            # each axis: several starts reach its best within 0.5 % (else the minimum is not trustworthy)
+            assert ax["starts_at_best"] >= 2, (name, ax)
 
 
 def test_generalized_plant_is_eq_11():

@@ -17,6 +17,7 @@ least 10 %. This is the lexicographic refinement that hard/soft goals give in MA
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,13 +25,14 @@ from pathlib import Path
 import numpy as np
 
 from ..control.artifact import CASCADE_SIGNALS, CONTROLLERS_DIR, dump_controller
-from ..model.linearize import linearize
+from ..model.linearize import INPUT_NAMES, linearize
 from ..model.vehicle import VehicleConfig
 from .analysis import bandwidth, bandwidth_t, close_loop, damping, loop_margins
 from .fullorder import hinfsyn_full
-from .loops import LOOP_ORDER, GeneralizedPlant, LoopDefinition, build_generalized_plant, default_loops
+from .loops import (LOOP_ORDER, GeneralizedPlant, LoopDefinition, PoleSpec, assemble_axes, build_generalized_plant,
+                    default_loops, split_axes)
 from .lti import StateSpace
-from .structured import SolverOptions, TunableSS, evaluate, hinfstruct
+from .structured import Model, PoleRegion, SolverOptions, TunableSS, evaluate, hinfstruct
 
 __all__ = ["LoopDesign", "design_loop", "design_cascade", "discretise", "antiwindup_gain", "write_artifacts",
            "CHANNEL_NAMES"]
@@ -61,6 +63,7 @@ class LoopDesign:
     seconds: float
     starts: int
     refined: list = field(default_factory=list)
+    axes: list = field(default_factory=list)  # AxisSynthesis of each axis
 
     def record(self) -> dict:
         """The design record stored in the artifact (plain numbers)."""
@@ -82,6 +85,8 @@ class LoopDesign:
             "bandwidth_full_rad_s": float(self.bandwidth_full_rad_s),
             "bandwidth_t_rad_s": float(self.bandwidth_t_rad_s), "seconds": float(self.seconds),
             "starts": int(self.starts), "seed": int(self.loop.synthesis.seed),
+            "decoupled": bool(self.loop.controller.decoupled),
+            "axes": {a.name: a.summary() for a in self.axes},
             "refined_channels": list(self.refined),
             "templates": {"We": [dataclasses.asdict(w) for w in self.loop.We], "Wu": list(self.loop.Wu),
                           "Wd": list(self.loop.Wd), "Wn": float(self.loop.Wn)},
@@ -93,29 +98,147 @@ def _closed_poles(gp: GeneralizedPlant, K: StateSpace) -> np.ndarray:
     return close_loop(gp, K).sys.poles()
 
 
-def design_loop(loop: LoopDefinition, a: np.ndarray, b: np.ndarray, *, refine_tol: float = 0.005,
-                refine_weight: float = 10.0, refine_rounds: int = 2, progress=None,
-                max_time: float | None = None) -> LoopDesign:
-    """Design one loop: full-order reference, structured reduced-order controller, refinement, analysis."""
+@dataclass
+class AxisSynthesis:
+    """The structured synthesis of one axis (or of a whole loop that is not split): the local optima it found."""
+
+    name: str
+    K: StateSpace
+    gamma: float
+    starts: list  # StartRecord of every start, in start order
+    refined: list
+    seconds: float = 0.0
+
+    @property
+    def gammas(self) -> np.ndarray:
+        """Final γ of every start that stabilised."""
+        g = np.array([r.gamma for r in self.starts], float)
+        return g[np.isfinite(g)]
+
+    def summary(self, tol: float = 0.005) -> dict:
+        g = self.gammas
+        best = float(g.min()) if g.size else float("inf")
+        return {"starts": len(self.starts), "gamma_best": best,
+                "gamma_spread": float((g.max() - best) / best) if g.size else float("inf"),
+                "starts_at_best": int(np.sum(g <= best * (1.0 + tol))),
+                "gamma_starts": [float(r.gamma) for r in self.starts]}
+
+
+def reduced_start(gp: GeneralizedPlant, order: int, channels) -> StateSpace | None:
+    """A deterministic starting point: the full-order H∞ controller of ``gp`` reduced to ``order`` states
+    (balanced truncation with matched DC gain, python-control ``balred``), if it stabilises."""
+    import control  # lazy: design toolkit only
+
+    try:
+        full = hinfsyn_full(gp.P, gp.n_meas, gp.n_ctrl, channels=channels)
+        kf = control.ss(full.K.A, full.K.B, full.K.C, full.K.D)
+        kr = control.balred(kf, order, method="matchdc") if order < full.K.nx else kf
+    except Exception:  # noqa: BLE001 - any failure only means: no deterministic start
+        return None
+    K = StateSpace(np.asarray(kr.A), np.asarray(kr.B), np.asarray(kr.C), np.asarray(kr.D))
+    g, _, _ = evaluate(gp.P, K, channels)
+    return K if np.isfinite(g) else None
+
+
+def pole_region(ps: PoleSpec | None) -> PoleRegion | None:
+    """The solver's region for a loop file's ``poles`` entry."""
+    if ps is None:
+        return None
+    return PoleRegion(ps.min_decay, ps.min_damping, np.inf if ps.max_frequency is None else ps.max_frequency)
+
+
+def _variant(vehicle: VehicleConfig, name: str, scale: float) -> VehicleConfig:
+    if name == "m":
+        return vehicle.replace(mass=vehicle.mass * scale)
+    if name == "tau":
+        return vehicle.replace(rotors=dataclasses.replace(
+            vehicle.rotors, time_constant=tuple(t * scale for t in vehicle.rotors.time_constant)))
+    inertia = list(vehicle.inertia)
+    inertia["Ixx Iyy Izz".split().index(name)] *= scale
+    return vehicle.replace(inertia=tuple(inertia))
+
+
+def robust_models(loop: LoopDefinition, vehicle: VehicleConfig | None) -> list[Model]:
+    """The further plants of a loop's multi-model design: the nominal loop with its actuators (region ``poles``),
+    and every vertex and sample of the ``robust`` box (region ``robust.poles``), with actuators."""
+    if vehicle is None or (loop.poles is None and loop.robust is None):
+        return []
+    a0, b0 = linearize(vehicle)
+    tau0 = float(np.mean(vehicle.rotors.time_constant))
+    models = []
+    if loop.poles is not None:
+        gpa = build_generalized_plant(loop, a0, b0, actuator_tau=tau0)
+        models.append(Model(gpa.P, poles=pole_region(loop.poles), name="nominal, actuators"))
+    rs = loop.robust
+    if rs is None:
+        return models
+    ref = build_generalized_plant(loop, a0, b0).P
+    lagged = any(n in INPUT_NAMES for n in loop.inputs)
+    names = []
+    for n in rs.parameters:  # keep the parameters that change this loop
+        if n == "tau":
+            if lagged:
+                names.append(n)
+            continue
+        a1, b1 = linearize(_variant(vehicle, n, 1.0 + rs.box))
+        p1 = build_generalized_plant(loop, a1, b1).P
+        if not (np.allclose(p1.A, ref.A, rtol=1e-9, atol=1e-12) and np.allclose(p1.B, ref.B, rtol=1e-9, atol=1e-12)):
+            names.append(n)
+    if not names:
+        return models
+    rng = np.random.default_rng(rs.seed)
+    points = [np.array(v, float) for v in itertools.product((-1.0, 1.0), repeat=len(names))]
+    points += list(rng.uniform(-1.0, 1.0, size=(rs.samples, len(names))))
+    region = pole_region(rs.poles)
+    for delta in points:
+        v = vehicle
+        for n, dl in zip(names, delta):
+            v = _variant(v, n, 1.0 + rs.box * dl)
+        a1, b1 = linearize(v)
+        gp1 = build_generalized_plant(loop, a1, b1, actuator_tau=float(np.mean(v.rotors.time_constant)))
+        label = ", ".join(f"{n} {100 * rs.box * dl:+.0f} %" for n, dl in zip(names, delta))
+        models.append(Model(gp1.P, poles=region, name=label))
+    return models
+
+
+def synthesise(loop: LoopDefinition, a: np.ndarray, b: np.ndarray, *, vehicle: VehicleConfig | None = None,
+               refine_tol: float = 0.005, refine_weight: float = 10.0, refine_rounds: int = 2,
+               max_time: float | None = None) -> AxisSynthesis:
+    """Structured H∞ synthesis of one (undivided) loop: the reduced full-order controller and ``starts`` seeded
+    random points, each descended to a local optimum; the best by value; then the secondary objective.
+
+    With ``vehicle``, the loop's ``poles`` and ``robust`` entries become hard constraints over several plants
+    (:func:`robust_models`)."""
     t0 = time.perf_counter()
     gp = build_generalized_plant(loop, a, b, source=f"loop {loop.name}")
+    models = robust_models(loop, vehicle)
+    region = pole_region(loop.poles)
     channels = [gp.channels[c] for c in CHANNEL_NAMES]  # the criterion: Eq. (12)
     extra = [gp.channels[c] for c in gp.channels if c not in CHANNEL_NAMES]  # design requirements beyond it
-    full = hinfsyn_full(gp.P, gp.n_meas, gp.n_ctrl, channels=channels)
     structure = TunableSS(loop.controller.order, gp.n_meas, gp.n_ctrl)
     opts = SolverOptions(max_iter=loop.synthesis.max_iter, rtol=loop.synthesis.tol, min_decay=loop.synthesis.min_decay,
                          max_time=max_time)
-    res = hinfstruct(gp.P, structure, channels + extra, n_starts=loop.synthesis.starts, seed=loop.synthesis.seed,
-                     options=opts)
+    # starts: the reduced full-order controller, seeded perturbations of it (each parameter scaled by
+    # exp(N(0, 0.5²)) and shifted by N(0, 0.1²)), then seeded random points; the counts depend only on the file
+    theta0 = []
+    k0 = reduced_start(gp, loop.controller.order, channels + extra)
+    n_pert = (loop.synthesis.starts + 1) // 2 if k0 is not None else 0
+    if k0 is not None:
+        th = structure.theta_from(k0)
+        rng = np.random.default_rng([loop.synthesis.seed, 1])
+        theta0 = [th] + [th * np.exp(0.5 * rng.standard_normal(th.size)) + 0.1 * rng.standard_normal(th.size)
+                         for _ in range(n_pert)]
+    res = hinfstruct(gp.P, structure, channels + extra, n_starts=loop.synthesis.starts + 1,
+                     seed=loop.synthesis.seed, theta0=theta0 or None, options=opts, poles=region, models=models)
     if not res.success:
         raise RuntimeError(f"loop {loop.name}: no stabilising controller of order {loop.controller.order} found")
     n4 = len(channels)
 
     def score(K):
         _, nn, ww = evaluate(gp.P, K, channels + extra)
-        return float(np.max(nn[:n4])), float(np.max(nn)), nn, ww
+        return float(np.max(nn[:n4])), float(np.max(nn)), nn
 
-    best_gamma, best_all, best_norms, best_peaks = score(res.K)
+    best_gamma, best_all, best_norms = score(res.K)
     best_k, best_theta = res.K, res.theta
     refined = []
     # secondary objective: pull the disturbance channel down without raising the criterion (module docstring)
@@ -124,33 +247,62 @@ def design_loop(loop: LoopDefinition, a: np.ndarray, b: np.ndarray, *, refine_to
         if not best_norms[i] > 0.0:
             break
         p2 = _scale_channel(gp, i, refine_weight * best_all / best_norms[i])
-        r2 = hinfstruct(p2, structure, channels + extra, n_starts=3, seed=loop.synthesis.seed + 1 + _round,
-                        theta0=[best_theta], options=opts)
+        r2 = hinfstruct(p2, structure, channels + extra, n_starts=1, seed=loop.synthesis.seed + 1 + _round,
+                        theta0=[best_theta], options=opts, poles=region, models=models)
         if not r2.success:
             break
-        g2, all2, n2, w2 = score(r2.K)
+        g2, all2, n2 = score(r2.K)
         if g2 <= best_gamma * (1.0 + refine_tol) and all2 <= best_all * (1.0 + refine_tol) \
                 and n2[i] < 0.9 * best_norms[i]:
-            best_k, best_theta, best_gamma, best_all, best_norms, best_peaks = r2.K, r2.theta, g2, all2, n2, w2
+            best_k, best_theta, best_gamma, best_all, best_norms = r2.K, r2.theta, g2, all2, n2
             refined.append(f"d->z1 x{refine_weight:g}")
         else:
             break
-    K = best_k
+    return AxisSynthesis(loop.name, best_k, best_all, list(res.starts), refined, time.perf_counter() - t0)
+
+
+def loop_axes(loop: LoopDefinition, a: np.ndarray, b: np.ndarray) -> list | None:
+    """The independent axes of a ``decoupled`` loop (:func:`split_axes`), or None for one undivided design."""
+    return split_axes(loop, a, b, source=f"loop {loop.name}") if loop.controller.decoupled else None
+
+
+def design_loop(loop: LoopDefinition, a: np.ndarray, b: np.ndarray, *, vehicle: VehicleConfig | None = None,
+                progress=None, max_time: float | None = None, parts: list | None = None, **kw) -> LoopDesign:
+    """Design one loop: full-order reference, structured reduced-order controller (one per independent axis when
+    ``controller.decoupled``), refinement, analysis. ``parts``: the axes' syntheses, if already done."""
+    t0 = time.perf_counter()
+    gp = build_generalized_plant(loop, a, b, source=f"loop {loop.name}")
+    channels = [gp.channels[c] for c in CHANNEL_NAMES]  # the criterion: Eq. (12)
+    extra = [gp.channels[c] for c in gp.channels if c not in CHANNEL_NAMES]
+    full = hinfsyn_full(gp.P, gp.n_meas, gp.n_ctrl, channels=channels)
+    axes = loop_axes(loop, a, b)
+    if parts is None:
+        parts = [synthesise(ax.loop if axes else loop, a, b, vehicle=vehicle, max_time=max_time, **kw)
+                 for ax in (axes or [None])]
+    K = assemble_axes(loop, axes, [p.K for p in parts]) if axes else parts[0].K
+    _, nn, ww = evaluate(gp.P, K, channels + extra)
+    gamma = float(np.max(nn[:len(channels)]))
     cl = close_loop(gp, K)
     cl_full = close_loop(gp, full.K)
     d = LoopDesign(
-        loop=loop, gp=gp, K=K, K_full=full.K, gamma=float(best_gamma), gamma_full=float(full.max_channel),
-        gamma_joint_full=float(full.gamma), norms=dict(zip(gp.channels, map(float, best_norms))),
+        loop=loop, gp=gp, K=K, K_full=full.K, gamma=gamma, gamma_full=float(full.max_channel),
+        gamma_joint_full=float(full.gamma), norms=dict(zip(gp.channels, map(float, nn))),
         norms_full=dict(zip(gp.channels, map(float, _full_norms(gp, full.K, channels + extra)))),
-        peak_frequencies=dict(zip(gp.channels, map(float, best_peaks))),
+        peak_frequencies=dict(zip(gp.channels, map(float, ww))),
         poles=cl.sys.poles(), poles_full=cl_full.sys.poles(), margins=loop_margins(gp, K),
         bandwidth_rad_s=bandwidth(cl), bandwidth_full_rad_s=bandwidth(cl_full), bandwidth_t_rad_s=bandwidth_t(cl),
-        seconds=time.perf_counter() - t0, starts=res.n_starts, refined=refined)
+        seconds=time.perf_counter() - t0 + sum(p.seconds for p in parts), starts=sum(len(p.starts) for p in parts),
+        refined=[r for p in parts for r in p.refined], axes=parts)
     if progress is not None:
         progress(f"{loop.name:10s} order {K.nx} (full {full.K.nx})  gamma {d.gamma:.4f} (full {d.gamma_full:.4f}, "
                  f"{100 * (d.gamma / d.gamma_full - 1):+.1f} %)  bandwidth {d.bandwidth_rad_s:.3f} rad/s  "
-                 f"{d.seconds:.1f} s")
+                 f"{d.seconds:.1f} s (synthesis, summed over axes)")
     return d
+
+
+def _synthesise_job(job):
+    loop, a, b, vehicle, max_time = job
+    return synthesise(loop, a, b, vehicle=vehicle, max_time=max_time)
 
 
 def _full_norms(gp: GeneralizedPlant, K: StateSpace, channels) -> np.ndarray:
@@ -209,11 +361,34 @@ def antiwindup_gain(ad: np.ndarray, cd: np.ndarray) -> np.ndarray:
 
 
 def design_cascade(vehicle: VehicleConfig, loops: dict[str, LoopDefinition] | None = None, *,
-                   progress=None, max_time: float | None = None) -> dict[str, LoopDesign]:
-    """Design the four loops on the hover linearisation of ``vehicle`` (our own model, Eq. 8)."""
+                   progress=None, max_time: float | None = None, workers: int | None = None) -> dict[str, LoopDesign]:
+    """Design the four loops on the hover linearisation of ``vehicle`` (our own model, Eq. 8).
+
+    The syntheses of the loops' axes are independent pure functions of (loop file, vehicle): they run in
+    ``workers`` processes (default: one per core, at most 2 here), and the results, gathered in loop order, do
+    not depend on which worker ran what.
+    """
+    import os
+
     a, b = linearize(vehicle)
     loops = loops or default_loops()
-    return {name: design_loop(loops[name], a, b, progress=progress, max_time=max_time) for name in LOOP_ORDER}
+    jobs, owner = [], []
+    for name in LOOP_ORDER:
+        axes = loop_axes(loops[name], a, b)
+        for ax in axes or [None]:
+            jobs.append((ax.loop if axes else loops[name], a, b, vehicle, max_time))
+            owner.append(name)
+    workers = min(os.cpu_count() or 1, len(jobs)) if workers is None else max(1, int(workers))
+    if workers > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+            results = list(pool.map(_synthesise_job, jobs))
+    else:
+        results = [_synthesise_job(j) for j in jobs]
+    return {name: design_loop(loops[name], a, b, vehicle=vehicle, progress=progress,
+                              parts=[r for r, o in zip(results, owner) if o == name]) for name in LOOP_ORDER}
 
 
 def write_artifacts(vehicle: VehicleConfig, designs: dict[str, LoopDesign], out_dir: str | Path | None = None,

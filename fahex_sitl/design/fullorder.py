@@ -20,9 +20,9 @@ applied, in this order, each step keeping the previous ones:
 Each ε is ``eps_rel`` times the largest singular value of the block it regularises (or 1 if that
 block is zero).  The added channels can only increase the closed-loop norm, so the γ of the
 regularised problem bounds that of the original from above; the controller is then evaluated on
-the **unregularised** P, which is what :class:`FullOrderResult` reports.  If SB10AD's own γ
-iteration (``job=3``) fails, a bisection on γ with ``job=4`` (suboptimal controller at a given γ)
-is tried.
+the **unregularised** P, which is what :class:`FullOrderResult` reports.  The optimal γ is bracketed by bisection on γ with ``job=4`` (the central controller at a given γ;
+deterministic, with a stated bracket width, unlike SB10AD's own γ iteration, ``job=3``, whose end point and run
+time vary with the machine), and the reference controller is the central one 0.1 % above the bracket.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ class FullOrderResult:
     eps : tuple of float
         ``(eps21, eps12, eps_x)`` used (zeros when not applied).
     method : str
-        ``"hinfsyn"`` (python-control, SB10AD job 3) or ``"bisection"`` (SB10AD job 4).
+        ``"bisection"`` (SB10AD job 4).
     messages : tuple of str
         Why earlier attempts were refused.
     """
@@ -134,34 +134,44 @@ def _sb10ad(P: StateSpace, ny: int, nu: int, gamma: float, job: int) -> tuple[fl
     return float(out[0]), StateSpace(out[1], out[2], out[3], out[4])
 
 
-def _bisection(P: StateSpace, ny: int, nu: int, rtol: float = 1e-4) -> tuple[float, StateSpace]:
-    """γ-bisection with SB10AD job=4 (suboptimal controller for a fixed γ)."""
-    hi, K_hi = None, None
+def _feasible(P: StateSpace, ny: int, nu: int, gamma: float) -> StateSpace | None:
+    """The central controller at ``gamma`` (SB10AD job 4) if it exists and stabilises, else None."""
+    try:
+        _, K = _sb10ad(P, ny, nu, gamma, 4)
+    except Exception as exc:  # noqa: BLE001 - slycot reports "no solution at this γ" as several error types
+        if getattr(exc, "info", None) in (1, 2, 3, 4):  # rank conditions: no γ helps, the plant needs regularising
+            raise
+        return None
+    return K if lft_lower(P, K, ny, nu).is_stable() else None
+
+
+def _bisection(P: StateSpace, ny: int, nu: int, rtol: float = 1e-6) -> tuple[float, float]:
+    """Bracket of the optimal γ by bisection with SB10AD job 4: ``(lo, hi)``, ``hi − lo ≤ rtol · hi``, where
+    ``hi`` admits a stabilising central controller and ``lo`` does not."""
+    hi = None
     g = 1.0
     for _ in range(40):  # find a feasible upper bound
-        try:
-            _, K = _sb10ad(P, ny, nu, g, 4)
-            if lft_lower(P, K, ny, nu).is_stable():
-                hi, K_hi = g, K
-                break
-        except Exception:  # noqa: BLE001 - slycot raises several error types for "infeasible"
-            pass
+        if _feasible(P, ny, nu, g) is not None:
+            hi = g
+            break
         g *= 10.0
     if hi is None:
         raise RuntimeError("no gamma up to 1e40 admits a full-order controller")
     lo = 0.0
+    g = hi
+    while lo == 0.0 and g > 1e-12:  # a lower bound, by decades
+        g /= 10.0
+        if _feasible(P, ny, nu, g) is None:
+            lo = g
+        else:
+            hi = g
     while hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
-        try:
-            _, K = _sb10ad(P, ny, nu, mid, 4)
-            ok = lft_lower(P, K, ny, nu).is_stable()
-        except Exception:  # noqa: BLE001
-            ok = False
-        if ok:
-            hi, K_hi = mid, K
+        if _feasible(P, ny, nu, mid) is not None:
+            hi = mid
         else:
             lo = mid
-    return hi, K_hi
+    return lo, hi
 
 
 def hinfsyn_full(
@@ -172,6 +182,8 @@ def hinfsyn_full(
     channels: Sequence[Channel] | None = None,
     eps_rel: float = 1e-4,
     tol: float = 1e-10,
+    bisect_rtol: float = 1e-6,
+    backoff: float = 1e-3,
 ) -> FullOrderResult:
     """Full-order H∞ controller for P, with the minimal regularisation SB10AD needs.
 
@@ -187,6 +199,13 @@ def hinfsyn_full(
         Relative size of the regularising terms (see :func:`regularise`).
     tol : float
         Relative accuracy of the reported norms.
+    bisect_rtol : float
+        Relative width of the final bracket of the optimal γ (bisection with SB10AD job 4).
+    backoff : float
+        The reference controller is the central one at ``(1 + backoff)`` times the bracket's upper end: near the
+        optimum the central controller degenerates (poles run off to −∞, its coefficients to ±∞), so the
+        criterion of the controller *at* the optimum is ill-conditioned and machine dependent; 0.1 % above it,
+        it is a smooth function of γ, and the reported figures move by far less than 0.1 % between machines.
 
     Returns
     -------
@@ -197,8 +216,6 @@ def hinfsyn_full(
     RuntimeError
         If no regularisation level gives a stabilising controller.
     """
-    import control  # lazy
-
     messages: list[str] = []
     nz = P.ny - ny
     nw = P.nu - nu
@@ -208,22 +225,14 @@ def hinfsyn_full(
         else:
             Pr, eps = regularise(P, ny, nu, eps_rel, states=(reg == "D+x"))
         K = None
-        method = "hinfsyn"
+        method = "bisection"
         try:
-            K_c, _, gam, _ = control.hinfsyn(to_control(Pr), ny, nu)
-            K = StateSpace(np.asarray(K_c.A), np.asarray(K_c.B), np.asarray(K_c.C), np.asarray(K_c.D))
-            gam = float(gam)
-        except Exception as exc:  # noqa: BLE001 - slycot reports rank conditions as exceptions
+            lo, gam = _bisection(Pr, ny, nu, bisect_rtol)
+            K = _feasible(Pr, ny, nu, gam * (1.0 + backoff))
+        except Exception as exc:  # noqa: BLE001 - rank conditions (A2)-(A4): regularise (further)
             info = getattr(exc, "info", None)
             messages.append(f"{reg}: SB10AD {type(exc).__name__} info={info}: {' '.join(str(exc).split())}")
-            # rank conditions (info 1-4): regularise (further); other failures: bisection on gamma
-            if info not in (1, 2, 3, 4) and reg != "none":
-                try:
-                    gam, K = _bisection(Pr, ny, nu)
-                    method = "bisection"
-                except Exception as exc2:  # noqa: BLE001
-                    messages.append(f"{reg}: bisection: {exc2}")
-                    K = None
+            K = None
         if K is None:
             continue
         T = lft_lower(P, K, ny, nu)

@@ -24,6 +24,7 @@ beyond what 20 ms motors and a 500 Hz controller tolerate. At high frequency the
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,8 +34,8 @@ from ..config import ConfigError, load_yaml, spec
 from ..model.linearize import INPUT_NAMES, STATE_NAMES
 from .lti import StateSpace
 
-__all__ = ["TrackingTemplate", "LoopDefinition", "GeneralizedPlant", "load_loop", "default_loops",
-           "build_generalized_plant", "LOOPS_DIR", "LOOP_ORDER"]
+__all__ = ["TrackingTemplate", "LoopDefinition", "GeneralizedPlant", "Axis", "load_loop", "default_loops",
+           "build_generalized_plant", "with_actuators", "split_axes", "PoleSpec", "RobustSpec", "assemble_axes", "LOOPS_DIR", "LOOP_ORDER"]
 
 LOOPS_DIR = Path(__file__).resolve().parent.parent / "data" / "loops"
 LOOP_ORDER = ("thrust", "guidance", "rollpitch", "yaw")
@@ -66,6 +67,8 @@ class ControllerStructure:
 
     order: int = spec(min=0, max=20)
     structure: str = spec("state_space", choices=("state_space",))
+    decoupled: bool = spec(False, doc="one controller per independent axis of the plant (block diagonal), the "
+                                      "order shared equally between the axes")
 
 
 @dataclass(frozen=True)
@@ -77,6 +80,36 @@ class SynthesisOptions:
     max_iter: int = spec(300, min=1)
     tol: float = spec(1e-6, min=0.0, min_exclusive=True)
     min_decay: float = spec(0.0, unit="1/s", min=0.0, doc="closed-loop spectral abscissa must stay below -min_decay")
+
+
+@dataclass(frozen=True)
+class PoleSpec:
+    """A hard pole region (MATLAB ``TuningGoal.Poles``): Re λ ≤ −min_decay, ζ ≥ min_damping, |λ| ≤ max_frequency."""
+
+    min_decay: float = spec(0.0, unit="1/s", min=0.0)
+    min_damping: float = spec(0.0, unit="", min=0.0, max=1.0, max_exclusive=True)
+    max_frequency: float | None = spec(None, unit="rad/s", min=0.0, min_exclusive=True)
+
+
+ROBUST_PARAMETERS = ("m", "Ixx", "Iyy", "Izz", "tau")
+
+
+@dataclass(frozen=True)
+class RobustSpec:
+    """Multi-model design over a box of relative parameter errors (the paper's ±20 % of Sect. 4.3).
+
+    Every vertex of the box over the parameters that change this loop (the others are dropped), and ``samples``
+    seeded random points inside it, must keep the closed loop, with the actuator lag, in ``poles``. ``tau`` scales
+    the six rotor time constants together (a loop sees their common lag; six independent τ are the business of
+    the cascade analysis, ``fahex-sitl analyze``).
+    """
+
+    box: float = spec(0.2, unit="", min=0.0, min_exclusive=True, max=1.0, max_exclusive=True,
+                      doc="relative half-width of every parameter's range")
+    parameters: tuple[str, ...] = spec(ROBUST_PARAMETERS, choices=ROBUST_PARAMETERS)
+    samples: int = spec(8, min=0, max=1000, doc="random points of the box besides its vertices")
+    seed: int = spec(0, min=0)
+    poles: PoleSpec = field(default_factory=lambda: PoleSpec(0.6, 0.55))  # every model's region (the paper's sector)
 
 
 @dataclass(frozen=True)
@@ -105,6 +138,8 @@ class LoopDefinition:
     Wn_rate: float = spec(0.0, min=0.0, doc="rate-measurement noise weight (0: the paper's P exactly)")
     synthesis: SynthesisOptions = field(default_factory=SynthesisOptions)
     limits: OutputLimits | None = spec(None)
+    poles: PoleSpec | None = spec(None, doc="hard pole region of the nominal loop, with and without the actuator lag")
+    robust: RobustSpec | None = spec(None, doc="multi-model pole constraints over a parameter box")
 
     def validate(self) -> None:
         ny, nu = len(self.outputs), len(self.inputs)
@@ -195,8 +230,29 @@ def _sub_plant(loop: LoopDefinition, a_full: np.ndarray, b_full: np.ndarray, sou
     return StateSpace(a, b, c, np.zeros((c.shape[0], b.shape[1])))
 
 
+def with_actuators(g: StateSpace, loop: LoopDefinition, tau: float) -> StateSpace:
+    """The loop plant behind first-order actuators ``1 / (τ s + 1)`` on its wrench inputs (forces and torques;
+    attitude references, as the guidance loop's φ and θ, pass straight). With equal rotor time constants the
+    allocated wrench lags its command by exactly this: ``M diag(1/(τ s + 1)) M⁻¹ = 1/(τ s + 1)``."""
+    lagged = [k for k, n in enumerate(loop.inputs) if n in INPUT_NAMES]
+    if not lagged or tau <= 0.0:
+        return g
+    n, m, q = g.nx, g.nu, len(lagged)
+    a = np.zeros((n + q, n + q))
+    b = np.zeros((n + q, m))
+    a[:n, :n] = g.A
+    for j, k in enumerate(lagged):
+        a[:n, n + j] = g.B[:, k]
+        a[n + j, n + j] = -1.0 / tau
+        b[n + j, k] = 1.0 / tau
+    straight = [k for k in range(m) if k not in lagged]
+    b[:n, straight] = g.B[:, straight]
+    c = np.hstack([g.C, np.zeros((g.C.shape[0], q))])
+    return StateSpace(a, b, c, g.D.copy())
+
+
 def build_generalized_plant(loop: LoopDefinition, a_full: np.ndarray, b_full: np.ndarray,
-                            source: str = "<loop>") -> GeneralizedPlant:
+                            source: str = "<loop>", actuator_tau: float | None = None) -> GeneralizedPlant:
     """P(s) of Eq. (11) for ``loop`` on the 12-state hover model ``(a_full, b_full)``.
 
     Parameters
@@ -204,8 +260,13 @@ def build_generalized_plant(loop: LoopDefinition, a_full: np.ndarray, b_full: np
     loop : loop definition
     a_full, b_full : (12, 12), (12, 6) hover linearisation, paper state order (from
         :func:`fahex_sitl.model.linearize.linearize`)
+    actuator_tau : float, optional
+        Put first-order actuators of this time constant (s) before the wrench inputs (:func:`with_actuators`).
+        None: the paper's P(s), without actuators.
     """
     g = _sub_plant(loop, a_full, b_full, source)
+    if actuator_tau is not None:
+        g = with_actuators(g, loop, actuator_tau)
     ny, nu, npx = len(loop.outputs), len(loop.inputs), g.nx
     cy, cv = g.C[:ny], g.C[ny:]
     nwe = ny  # one first-order state per tracking template
@@ -258,3 +319,106 @@ def build_generalized_plant(loop: LoopDefinition, a_full: np.ndarray, b_full: np
         channels["nv->z2"] = (tuple(range(inv, inv + ny)), z2)
     return GeneralizedPlant(P, loop, g, 2 * ny, nu, channels)
 
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One independent axis of a loop: its own loop definition and where its signals sit in the whole loop.
+
+    ``outputs`` index ``loop.outputs`` (and the matching rates), ``inputs`` index ``loop.inputs``.
+    """
+
+    loop: LoopDefinition
+    outputs: tuple[int, ...]
+    inputs: tuple[int, ...]
+
+
+def split_axes(loop: LoopDefinition, a_full: np.ndarray, b_full: np.ndarray, source: str = "<loop>") -> list[Axis]:
+    """The independent axes of ``loop`` (connected components of its states and inputs), for a decoupled design.
+
+    Two states are connected when one appears in the other's derivative, a state and an input when the input
+    drives the state. Each component must hold at least one tracked output (with its rate) and one input; the
+    weights of Eq. (11) are diagonal, so the generalized plant splits the same way and the H∞ criterion of the
+    whole loop is the max of the axes' criteria (a block-diagonal controller is one point of the full structure:
+    its γ can only be above or equal to the full structure's optimum, never below).
+
+    Raises :class:`ConfigError` when the plant does not split or the order does not divide among the axes.
+    """
+    g = _sub_plant(loop, a_full, b_full, source)
+    ns, ni = len(loop.states), len(loop.inputs)
+    parent = list(range(ns + ni))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    def join(i: int, j: int) -> None:
+        parent[find(i)] = find(j)
+
+    for i in range(ns):
+        for j in range(ns):
+            if g.A[i, j] != 0.0:
+                join(i, j)
+        for k in range(ni):
+            if g.B[i, k] != 0.0:
+                join(i, ns + k)
+    roots = []
+    for y in loop.outputs:
+        r = find(loop.states.index(y))
+        if r not in roots:
+            roots.append(r)
+    axes = []
+    for r in roots:
+        outs = tuple(i for i, y in enumerate(loop.outputs) if find(loop.states.index(y)) == r)
+        ins = tuple(k for k in range(ni) if find(ns + k) == r)
+        states = tuple(s for i, s in enumerate(loop.states) if find(i) == r)
+        for i in outs:
+            if find(loop.states.index(loop.rates[i])) != r:
+                raise ConfigError(source, "controller.decoupled", f"rate '{loop.rates[i]}' is not on the axis of "
+                                                                   f"'{loop.outputs[i]}'")
+        if not ins:
+            raise ConfigError(source, "controller.decoupled", f"no input acts on the axis of "
+                                                               f"{[loop.outputs[i] for i in outs]}")
+        axes.append((outs, ins, states))
+    covered = {s for _, _, st in axes for s in st}
+    if len(covered) != ns or sum(len(i) for _, i, _ in axes) != ni:
+        raise ConfigError(source, "controller.decoupled", "some states or inputs belong to no tracked output's axis")
+    if len(axes) < 2:
+        raise ConfigError(source, "controller.decoupled", "the plant does not split into independent axes")
+    if loop.controller.order % len(axes):
+        raise ConfigError(source, "controller.order", f"order {loop.controller.order} does not divide among "
+                                                       f"{len(axes)} axes")
+    order = loop.controller.order // len(axes)
+    out = []
+    for outs, ins, states in axes:
+        sub = dataclasses.replace(
+            loop, name=f"{loop.name}[{','.join(loop.outputs[i] for i in outs)}]", states=states,
+            inputs=tuple(loop.inputs[k] for k in ins), outputs=tuple(loop.outputs[i] for i in outs),
+            rates=tuple(loop.rates[i] for i in outs), We=tuple(loop.We[i] for i in outs),
+            Wu=tuple(loop.Wu[k] for k in ins), Wd=tuple(loop.Wd[k] for k in ins),
+            controller=dataclasses.replace(loop.controller, order=order, decoupled=False), limits=None)
+        out.append(Axis(sub, outs, ins))
+    return out
+
+
+def assemble_axes(loop: LoopDefinition, axes: list[Axis], controllers: list[StateSpace]) -> StateSpace:
+    """The block-diagonal controller of the whole loop from one controller per axis (signals in loop order:
+    inputs ``[e_y…; ẏ…]``, outputs ``loop.inputs``)."""
+    ny, nu = len(loop.outputs), len(loop.inputs)
+    n = sum(k.nx for k in controllers)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 2 * ny))
+    C = np.zeros((nu, n))
+    D = np.zeros((nu, 2 * ny))
+    o = 0
+    for ax, k in zip(axes, controllers):
+        meas = list(ax.outputs) + [ny + i for i in ax.outputs]
+        st = slice(o, o + k.nx)
+        A[st, st] = k.A
+        B[st, meas] = k.B
+        C[np.ix_(list(ax.inputs), range(o, o + k.nx))] = k.C
+        D[np.ix_(list(ax.inputs), meas)] = k.D
+        o += k.nx
+    return StateSpace(A, B, C, D)

@@ -93,6 +93,7 @@ from typing import Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .epigraph import PoleRegion, epigraph_descent
 from .hinfnorm import Channel, _FreqEval, _level_set, _local_peaks
 from .lti import StateSpace, augment, lft_lower, partition
 
@@ -106,6 +107,8 @@ __all__ = [
     "BlockDiagonal",
     "SolverOptions",
     "StartRecord",
+    "Model",
+    "PoleRegion",
     "StructuredResult",
     "hinfstruct",
     "evaluate",
@@ -482,6 +485,12 @@ class SolverOptions:
         Iterations allowed to stabilise a start (spectral-abscissa phase).
     mult_tol : float
         Singular values within this relative distance of σ̄ are treated as a cluster (multiple σ̄).
+    method : str
+        Local method of each start: ``"sqp"`` (epigraph SQP over refined frequency grids, :mod:`epigraph`; takes
+        pole regions and several plants) or ``"nonsmooth"`` (the tangent-QP / BFGS method of this module; one
+        plant, decay rate only).
+    sqp_budget : int
+        SQP iterations allowed to a given start (``theta0``) over all its grid rounds; a random one gets a third.
     """
 
     max_iter: int = 300
@@ -495,6 +504,8 @@ class SolverOptions:
     start_scale: float = 1.0
     stab_max_iter: int = 300
     mult_tol: float = 0.02
+    method: str = "sqp"
+    sqp_budget: int = 600
 
 
 @dataclass(frozen=True)
@@ -507,6 +518,20 @@ class StartRecord:
     iterations: int
     seconds: float
     status: str
+
+
+@dataclass(frozen=True)
+class Model:
+    """A further plant of a multi-model problem (same inputs ``[w; u]`` and outputs ``[z; y]`` partition sizes).
+
+    ``objective``: its channel norms enter γ (multi-model ``hinfstruct``); ``poles``: a hard pole region for its
+    closed loop (``TuningGoal.Poles``), or None for stability only.
+    """
+
+    P: StateSpace
+    objective: bool = False
+    poles: "PoleRegion | None" = None
+    name: str = ""
 
 
 @dataclass(frozen=True)
@@ -1151,6 +1176,8 @@ def hinfstruct(
     seed: int | np.random.Generator | None = 0,
     theta0: ArrayLike | Sequence[ArrayLike] | None = None,
     options: SolverOptions | None = None,
+    poles: PoleRegion | None = None,
+    models: Sequence[Model] = (),
     callback: Callable[[StartRecord], None] | None = None,
     verbose: bool = False,
 ) -> StructuredResult:
@@ -1174,6 +1201,11 @@ def hinfstruct(
     theta0 : array_like, shape (n_params,), or a sequence of them, optional
         Caller-supplied starting points (e.g. a stabilising initial guess).
     options : SolverOptions, optional
+    poles : PoleRegion, optional
+        Hard pole region of the closed loop on ``P`` (MATLAB ``TuningGoal.Poles``; needs ``method="sqp"``).
+    models : sequence of Model
+        Further plants: more objectives (γ is then the max over all objective plants) and/or hard pole regions,
+        e.g. the vertices and samples of a parameter box (needs ``method="sqp"``).
     callback : callable, optional
         Called with a :class:`StartRecord` after every start.
     verbose : bool
@@ -1197,9 +1229,21 @@ def hinfstruct(
             if th.size != structure.n_params:
                 raise ValueError(f"theta0 has {th.size} entries, the structure has {structure.n_params}")
             starts.append(th.copy())
+    n_given = len(starts)
     n_total = max(int(n_starts), len(starts))
     while len(starts) < n_total:
         starts.append(structure.random_theta(rng, opts.start_scale))
+
+    if opts.method not in ("sqp", "nonsmooth"):
+        raise ValueError(f"unknown method {opts.method!r}")
+    if opts.method == "nonsmooth" and (poles is not None or models):
+        raise ValueError("pole regions and several plants need method='sqp'")
+    extra = []
+    for m in models:
+        if (m.P.nu, m.P.ny) != (P.nu, P.ny):
+            raise ValueError(f"model {m.name or '?'}: {m.P.ny} outputs / {m.P.nu} inputs, the plant has {P.ny} / {P.nu}")
+        extra.append((_Problem(m.P, structure, channels, opts), m.objective, m.poles))
+    region = poles if poles is not None else (PoleRegion(opts.min_decay) if opts.min_decay > 0 else None)
 
     best: _Point | None = None
     best_hist: list[float] = []
@@ -1220,7 +1264,22 @@ def hinfstruct(
             if pt.cl is not None and prob.feasible(pt):
                 pt = prob.evaluate(pt.theta)
             stats.iterations += st.iterations
-        if np.isfinite(pt.f):
+        if np.isfinite(pt.f) and opts.method == "sqp":
+            # a random start gets a third of the iteration budget of a given one
+            er = epigraph_descent([(prob, True, region)] + extra, pt.theta, max_iter=opts.max_iter,
+                                  rtol=min(opts.rtol, 1e-8), budget=opts.sqp_budget if si < n_given else
+                                  opts.sqp_budget // 3)
+            stats.iterations += er.iterations
+            stats.status = er.status
+            if np.isfinite(er.gamma):
+                prob.wguess = [None] * len(prob.channels)
+                pt = prob.evaluate(er.theta)
+                pt.f = er.gamma  # max over every objective plant
+                stats.history.append(pt.f)
+            else:
+                pt = _Point(pt.theta, np.inf, np.inf)
+                stats.status = "not_feasible"
+        elif np.isfinite(pt.f):
             stats.history.append(pt.f)
             pt = _minimax(prob, pt, deadline, "hinf", opts.max_iter, stats)
             if pt.norms is None:
@@ -1236,7 +1295,10 @@ def hinfstruct(
             )
         if callback is not None:
             callback(rec)
-        if np.isfinite(pt.f) and (best is None or pt.f < best.f):
+        # the best by value; an exact tie (same γ to 1e-12) goes to the lexicographically smaller θ, so the
+        # choice never depends on the order in which starts finish
+        if np.isfinite(pt.f) and (best is None or pt.f < best.f * (1 - 1e-12)
+                                  or (abs(pt.f - best.f) <= 1e-12 * best.f and tuple(pt.theta) < tuple(best.theta))):
             best, best_hist = pt, list(stats.history)
 
     seconds = time.perf_counter() - t0
@@ -1249,7 +1311,7 @@ def hinfstruct(
     # final accurate norms at the best point
     prob.wguess = [None] * len(prob.channels)
     fin = prob.evaluate(best.theta)
-    if fin.f > best.f:  # never report worse than what the search saw (warm-start difference only)
+    if extra or fin.f > best.f:  # several plants: γ is the max over all; else never report worse than seen
         fin = best
     return StructuredResult(
         K=structure.to_statespace(fin.theta),

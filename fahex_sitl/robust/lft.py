@@ -274,8 +274,9 @@ def _thrust_parts(vehicle, artifacts: dict, loop=None):
 
 
 def thrust_system(vehicle, artifacts: dict, *, time_constants: np.ndarray | None = None,
-                  mass_scale: float = 1.0, loop=None) -> StateSpace:
-    """Thrust loop with the rotor lags, d → z₁ (weighted tracking error of Eq. 11 with r = n = 0).
+                  mass_scale: float = 1.0, loop=None, weighted: bool = True) -> StateSpace:
+    """Thrust loop with the rotor lags, d → z₁ (weighted tracking error of Eq. 11 with r = n = 0), or, with
+    ``weighted=False``, d → e, the unweighted tracking error ``e = r − z = −z`` (the paper's ‖S_d‖ of Sect. 4.3).
 
     State ``[z, v_z, f₁…f₆, x_We, x_K]``. The command F_z reaches the body through the six lags,
     ``F_z = Σ M_{3i} f_i``, ``ḟ_i = (M⁻¹_{i3} F_z,cmd − f_i)/τ_i``; the input disturbance ``W_d d`` is a force on the
@@ -304,15 +305,19 @@ def thrust_system(vehicle, artifacts: dict, *, time_constants: np.ndarray | None
     B = np.zeros((n, 1))
     B[1, 0] = loop.Wd[0] / m
     C = np.zeros((1, n))
-    C[0, 8] = tc
-    C[0, 0] = -td
+    if weighted:
+        C[0, 8] = tc
+        C[0, 0] = -td
+    else:
+        C[0, 0] = -1.0
     return StateSpace(A, B, C, np.zeros((1, 1)))
 
 
-def thrust_lft(vehicle, artifacts: dict, *, k: float = 0.2, loop=None) -> UncertainSystem:
-    """LFT of the thrust loop with uncertain m and τ₁…τ₆ (Δ = diag(δ_m, δ_τ1, …, δ_τ6)), w = d, z = z₁."""
+def thrust_lft(vehicle, artifacts: dict, *, k: float = 0.2, loop=None, weighted: bool = True) -> UncertainSystem:
+    """LFT of the thrust loop with uncertain m and τ₁…τ₆ (Δ = diag(δ_m, δ_τ1, …, δ_τ6)), w = d, z = z₁ (or the
+    unweighted error e with ``weighted=False``)."""
     loop, mrow, mcol, art = _thrust_parts(vehicle, artifacts, loop)
-    nom = thrust_system(vehicle, artifacts, loop=loop)
+    nom = thrust_system(vehicle, artifacts, loop=loop, weighted=weighted)
     n = nom.nx
     tau = np.asarray(vehicle.rotors.time_constant, float)
     gains = []
@@ -329,4 +334,4 @@ def thrust_lft(vehicle, artifacts: dict, *, k: float = 0.2, loop=None) -> Uncert
         gains.append(UncertainGain(UncertainParameter(f"tau{i + 1}", tau[i], k), E, Lx, np.zeros((1, 1)),
                                    1.0 / tau[i], True))
     N, nd = build_lft(nom.A, nom.B, nom.C, nom.D, gains)
-    return UncertainSystem(N, tuple(g.param for g in gains), nd, ("d",), ("z1",))
+    return UncertainSystem(N, tuple(g.param for g in gains), nd, ("d",), ("z1",) if weighted else ("e",))

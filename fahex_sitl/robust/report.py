@@ -51,10 +51,13 @@ def _fly(vehicle, unc, delta: np.ndarray, seconds: float = 8.0) -> dict:
     cl.advance(seconds)
     eu = cl.logged("euler")
     t = cl.logged("t")[:, 0]
-    early = np.abs(eu[(t > 1.0) & (t < 3.0)]).max() if eu.size else np.nan
-    late = np.abs(eu[t > seconds - 2.0]).max() if eu.size else np.nan
+    def peak(mask):  # a flight that diverged early has no samples in the window: its peak is unknown (nan)
+        return float(np.abs(eu[mask]).max()) if np.any(mask) else np.nan
+
+    early = peak((t > 1.0) & (t < 3.0))
+    late = peak(t > seconds - 2.0)
     return {"diverged": cl.diverged, "att_peak_1_3s_rad": float(early), "att_peak_last2s_rad": float(late),
-            "growing": bool(late > early) or cl.diverged}
+            "growing": bool(late > early) or bool(cl.diverged) or not np.isfinite(late)}
 
 
 def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2000, seed: int = 0,
@@ -70,7 +73,8 @@ def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2
     p0 = unc.N.poles()
     rs = stability_margin(unc)
     md = modal_margin(unc, PAPER["sigma"], PAPER["zeta_min"])
-    wc = worst_case_gain(thrust_lft(v, arts, k=k))
+    wc_w = worst_case_gain(thrust_lft(v, arts, k=k))                  # Eq. (12) channel W_e S_d W_d: peaks at DC
+    wc = worst_case_gain(thrust_lft(v, arts, k=k, weighted=False))    # unweighted ‖d → e‖: the paper's 0.0180
     rng = np.random.default_rng(seed)
     out: dict = {
         "uncertain_parameters": [p.name for p in unc.params], "k": k, "lateral_mode": lateral_mode,
@@ -85,7 +89,13 @@ def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2
         "modal_worst_delta": None if md.worst_delta is None else md.worst_delta.tolist(),
         "worst_case_gain": wc.upper, "worst_case_gain_lower": wc.lower, "worst_case_gap": wc.gap,
         "worst_case_frequency_rad_s": wc.upper_w, "worst_case_delta": wc.lower_delta.tolist(),
+        "worst_case_parameters": dict(zip([p.name for p in thrust_lft(v, arts, k=k).params],
+                                          (1.0 + k * wc.lower_delta).tolist())),
         "nominal_gain": wc.nominal, "nominal_gain_frequency_rad_s": wc.nominal_w,
+        "gain_channel": "thrust loop d -> e (unweighted tracking error), with the rotor lags",
+        "weighted_nominal_gain": wc_w.nominal, "weighted_nominal_gain_frequency_rad_s": wc_w.nominal_w,
+        "weighted_worst_case_gain": wc_w.upper, "weighted_worst_case_gain_lower": wc_w.lower,
+        "weighted_worst_case_frequency_rad_s": wc_w.upper_w,
         "design_gain_no_actuator": float(arts["thrust"].design["channel_norms"]["d->z1"]),
         "paper": PAPER,
     }
@@ -101,7 +111,8 @@ def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2
         out["flight_rs_1.1"] = _fly(v, unc, 1.1 * rs.worst_delta)
     out["_curves"] = {"rs_w": rs.sweep.s.imag, "rs_up": rs.sweep.upper, "rs_lo": rs.sweep.lower,
                       "md_s": md.sweep.s, "md_up": md.sweep.upper, "md_lo": md.sweep.lower,
-                      "wc_w": wc.w, "wc_up": wc.upper_curve, "wc_nom": wc.nominal_curve}
+                      "wc_w": wc.w, "wc_up": wc.upper_curve, "wc_nom": wc.nominal_curve,
+                      "wcw_w": wc_w.w, "wcw_up": wc_w.upper_curve, "wcw_nom": wc_w.nominal_curve}
     out["seconds"] = time.perf_counter() - t0
     return out
 
@@ -121,10 +132,14 @@ def format_report(r: dict) -> str:
              f"{'  mu upper / lower on jw, at w (rad/s)':44s} {r['rs_mu_upper']:6.3f}/{r['rs_mu_lower']:5.3f} "
              f"  w={r['rs_frequency_rad_s']:.2f}",
              f"{'  gap':44s} {r['rs_gap']:12.2e}",
-             f"{'worst-case ||d->z1|| thrust loop (upper)':44s} {r['worst_case_gain']:12.5f} "
+             f"{'worst-case ||d->e|| thrust loop (upper)':44s} {r['worst_case_gain']:12.5f} "
              f"{p['worst_case_gain']:10.4f}",
              f"{'  lower (best delta found) / gap':44s} {r['worst_case_gain_lower']:12.5f} {r['worst_case_gap']:.1e}",
-             f"{'nominal ||d->z1|| (with motors)':44s} {r['nominal_gain']:12.5f} {p['nominal_gain']:10.4f}",
+             f"{'  at':44s} " + ", ".join(f"{n} {100 * (v - 1):+.0f} %" for n, v in r["worst_case_parameters"].items()),
+             f"{'nominal ||d->e|| (with motors), at w rad/s':44s} {r['nominal_gain']:12.5f} {p['nominal_gain']:10.4f}"
+             f"  w={r['nominal_gain_frequency_rad_s']:.2f}",
+             f"{'weighted ||W_e S_d W_d|| nominal / worst':44s} {r['weighted_nominal_gain']:6.4f}/"
+             f"{r['weighted_worst_case_gain']:.4f}  (peak at w = {r['weighted_nominal_gain_frequency_rad_s']:.2g})",
              f"{'nominal slowest pole / min damping':44s} {r['nominal_slowest_real']:6.3f}/"
              f"{r['nominal_min_damping']:5.3f}  paper < -0.65 / > 0.7"]
     for key in ("draws_modal_box", "draws_rs_box", "draws_unit_box"):
@@ -140,11 +155,10 @@ def format_report(r: dict) -> str:
             lines.append(f"nonlinear flight, critical delta x{key[-3:]}: diverged={f['diverged']}, attitude peak "
                          f"1-3 s {f['att_peak_1_3s_rad']:.3g} rad, last 2 s {f['att_peak_last2s_rad']:.3g} rad "
                          f"-> {'growing' if f['growing'] else 'decaying'}")
-    lines.append(f"why ours differ: our geometry (beta = 20 deg), motors (tau = 0.02 s) and our own H-inf designs "
-                 f"(DESIGN.md §2, §4): nominal min damping {r['nominal_min_damping']:.3f} is barely above 0.55, "
-                 f"so little parametric change is needed to leave the sector; the thrust loop's d->z1 peaks at "
-                 f"w = {r['nominal_gain_frequency_rad_s']:.2g} rad/s (DC), where m and tau do not act, so its "
-                 f"worst case equals its nominal value")
+    lines.append("the weighted channel W_e S_d W_d peaks at DC, where W_e is 1/eps and the integral action makes "
+                 "S_d -> G/(GK) = 1/K independent of m and tau: its worst case equals its nominal value by "
+                 "construction; the unweighted d->e peaks inside the bandwidth, where m and tau act "
+                 "(docs/design.md)")
     lines.append(f"analysis time {r['seconds']:.1f} s")
     return "\n".join(lines)
 
@@ -171,9 +185,10 @@ def plot_analysis(r: dict, out: Path) -> list[Path]:
     ax[1].semilogx(np.abs(s)[m], c["md_lo"][m], "rx", label="lower")
     ax[1].set(xlabel="|s| on the sector boundary", ylabel="mu",
               title=f"modal (Re<-0.6, zeta>0.55), margin {r['modal_margin']:.3f}")
-    ax[2].semilogx(np.maximum(c["wc_w"], 1e-4), c["wc_up"], label="worst-case upper")
+    ax[2].semilogx(np.maximum(c["wc_w"], 1e-4), c["wc_up"], label="worst case over the box (upper bound)")
     ax[2].semilogx(np.maximum(c["wc_w"], 1e-4), c["wc_nom"], "--", label="nominal")
-    ax[2].set(xlabel="w (rad/s)", ylabel="|d->z1|", title="thrust loop worst-case gain")
+    ax[2].axhline(p_nom := r["paper"]["nominal_gain"], color="k", lw=0.6, ls=":", label=f"paper nominal {p_nom}")
+    ax[2].set(xlabel="w (rad/s)", ylabel="|d -> e| (m per N)", title="thrust loop: unweighted disturbance gain")
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
         a.legend()

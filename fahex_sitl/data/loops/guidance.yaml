@@ -14,6 +14,10 @@ Wu: [0.16666666666666666, 0.16666666666666666, 3.3333333333333335, 3.33333333333
 Wd: [5.0, 5.0, 0.1, 0.1]
 Wn: 0.6
 Wn_rate: 0.5                        # rate-measurement noise (not in Eq. 11): bounds the rate gain, see design/loops.py
-controller: {order: 2}
-synthesis: {starts: 6, seed: 1}
+controller: {order: 2, decoupled: true}   # one first-order controller per axis (x, y): see design/loops.py split_axes
+synthesis: {starts: 4, seed: 1}   # besides the reduced full-order start: 2 perturbations of it, 2 random points
 limits: {low: [-1.1, -1.1, -0.5236, -0.5236], high: [1.1, 1.1, 0.5236, 0.5236]}  # N (inside the 1.19 N hover set), rad
+# Sect. 4.3: nominal poles (with the 20 ms rotor lag too) at Re <= -0.65 and damping >= 0.7, hard constraints; and
+# the +-20 % box on m, I and the rotor time constants kept in the sector Re < -0.6, damping > 0.55 (multi-model)
+poles: {min_decay: 0.65, min_damping: 0.7}
+robust: {box: 0.2, samples: 4, seed: 0, poles: {min_decay: 0.6, min_damping: 0.68}}

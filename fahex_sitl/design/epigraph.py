@@ -1,0 +1,427 @@
+"""Local solver of the structured H∞ problem with hard pole constraints and several plants: sequential quadratic
+programming on the epigraph, over frequency grids refined at the exact peaks.
+
+The problem (paper Eq. (12), multi-model, with MATLAB's ``TuningGoal.Poles`` as hard constraints)::
+
+    min_θ  max_{m ∈ objective models} max_i ‖T_{m,i}(θ)‖∞
+    s.t.   every free closed-loop pole λ of every constrained model m lies in its region 𝒟_m:
+           Re λ ≤ −α_m,   ζ(λ) ≥ ζ_m,   |λ| ≤ ω_m.
+
+Epigraph form. With ``s = log t`` and, per channel, a finite set Ω of frequencies::
+
+    min_{θ, s} s   s.t.   log σ̄(T_{m,i}(jω; θ)) ≤ s   (ω ∈ Ω_{m,i}),
+                          Re λ + α ≤ 0,   Re λ · sin β + |Im λ| · cos β ≤ 0   (β = arccos ζ_min),
+                          |λ|² ≤ ω_max²   (for every free pole).
+
+Each constraint is smooth where σ̄ is simple (always so for the vector channels of a single-axis loop; clusters
+are handled by the non-smooth method of :mod:`structured`), with gradients from the same factors as the
+non-smooth method: ``dT = L dK̃ R`` and ``dλ = w^H dA_cl v`` (eigenvectors normalised ``w^H v = 1``). SciPy's SLSQP
+(Kraft's sequential least squares) solves the grid problem; then the exact H∞ norms are computed by the
+Hamiltonian level-set method (:mod:`hinfnorm`) and every local peak within ``peak_band`` of the largest norm is
+added to its channel's grid. This repeats until the exact γ is within ``grid_rtol`` of the grid value ``t``:
+the grid only ever under-estimates the norm, so the exact γ at the returned θ is the figure reported, and the
+grid value is a lower bound on what that θ achieves in the continuum (discretised semi-infinite programming,
+the "outer approximation" of Polak's methods).
+
+The initial grid is log-spaced over the decades that hold every pole of the plant, weights and controller, plus
+0 and the plant's own pole frequencies.
+
+Fixed modes (poles of (A, B₂, C₂) no controller moves, such as the slow poles of W_e) are matched to the closed-loop
+eigenvalues nearest to them and left out of the pole constraints (they are stable and cannot be moved).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .hinfnorm import _local_peaks
+
+__all__ = ["PoleRegion", "epigraph_descent", "EpigraphResult"]
+
+
+@dataclass(frozen=True)
+class PoleRegion:
+    """The region 𝒟 of MATLAB's ``TuningGoal.Poles(MinDecay, MinDamping, MaxFrequency)``.
+
+    ``min_decay`` (1/s): Re λ ≤ −min_decay; ``min_damping``: ζ = −Re λ / |λ| ≥ min_damping; ``max_frequency``
+    (rad/s): |λ| ≤ max_frequency.
+    """
+
+    min_decay: float = 0.0
+    min_damping: float = 0.0
+    max_frequency: float = float("inf")
+
+    def margin(self, poles: NDArray) -> float:
+        """Largest constraint value over ``poles`` (≤ 0 inside 𝒟), in rad/s."""
+        p = np.asarray(poles, complex).ravel()
+        if p.size == 0:
+            return -np.inf
+        vals = [p.real + self.min_decay]
+        if self.min_damping > 0:
+            b = np.arccos(self.min_damping)
+            vals.append(p.real * np.sin(b) + np.abs(p.imag) * np.cos(b))
+        if np.isfinite(self.max_frequency):
+            vals.append(np.abs(p) - self.max_frequency)
+        return float(np.max(np.concatenate(vals)))
+
+    def contains(self, poles: NDArray, tol: float = 1e-9) -> bool:
+        return self.margin(poles) <= tol
+
+
+@dataclass
+class EpigraphResult:
+    theta: NDArray
+    gamma: float          # exact max channel norm at theta (objective models), inf if infeasible
+    grid_gamma: float     # the grid value t (a lower bound of gamma)
+    pole_margin: float    # largest pole-constraint value over the constrained models (<= 0: inside)
+    iterations: int       # SLSQP iterations, summed over the grid refinements
+    status: str
+
+
+def _free_mask(lam: NDArray, fixed: NDArray) -> NDArray:
+    """The closed-loop eigenvalues that are not fixed modes (each fixed mode claims its nearest eigenvalue)."""
+    free = np.ones(lam.size, bool)
+    for fm in fixed:
+        d = np.abs(lam - fm)
+        d[~free] = np.inf
+        free[int(np.argmin(d))] = False
+    return free
+
+
+class _Model:
+    """One plant in the epigraph problem: its grids, and the values and gradients of its constraints."""
+
+    def __init__(self, prob, objective: bool, region: PoleRegion | None, stab_margin: float):
+        self.prob = prob
+        self.objective = objective
+        self.region = region if region is not None else PoleRegion()
+        self.alpha = max(self.region.min_decay, stab_margin)
+        A = prob.aug[0]
+        lam = np.linalg.eigvals(A) if A.size else np.zeros(0)
+        mags = np.abs(lam[np.abs(lam) > 1e-9])
+        lo = np.floor(np.log10(mags.min())) - 1 if mags.size else -3
+        hi = np.ceil(np.log10(mags.max())) + 1 if mags.size else 3
+        lo, hi = max(min(lo, -2.0), -5.0), min(max(hi, 2.0), 6.0)
+        base = np.r_[0.0, np.logspace(lo, hi, int(8 * (hi - lo)) + 1), mags, np.abs(lam.imag[lam.imag > 0])]
+        self.grids = [np.unique(base) for _ in prob.channels] if objective else []
+
+    def terms(self, theta: NDArray):
+        """``(log σ̄ on the grids, their gradients, pole-constraint values, their gradients, free poles)``."""
+        p = self.prob
+        cl = p.closed_loop(theta)
+        if cl is None:
+            return None
+        Acl, Bcl, Ccl, Dcl, S1, S2, _ = cl
+        _, _, B2a, _, C2a, _, D12a, D21a, _ = p.aug
+        try:
+            lam, V = np.linalg.eig(Acl)
+            Vi = np.linalg.inv(V)
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(Vi)) or np.abs(Vi).max() * np.abs(V).max() > 1e10:  # cheap cond(V) bound
+            return None
+        Jf = p.structure.jacobian(theta).reshape(p.structure.n_params, -1)
+        vals, grads = [], []
+        for k, (i, o) in enumerate(p.channels if self.objective else []):
+            w = self.grids[k]
+            if w.size == 0:
+                continue
+            r = 1.0 / (1j * w[:, None] - lam[None, :])
+            VB = Vi @ np.hstack([Bcl[:, i], B2a])
+            CV = np.vstack([Ccl[o], C2a]) @ V
+            X = np.einsum("an,mn,nb->mab", CV, r, VB)
+            no, ni = o.size, i.size
+            T = X[:, :no, :ni] + Dcl[np.ix_(o, i)]
+            L = X[:, :no, ni:] + D12a[o]
+            R = X[:, no:, :ni] + D21a[:, i]
+            if S1 is not None:
+                L = L @ S1
+                R = S2 @ R
+            if min(no, ni) == 1:  # vector channel: σ̄² = ‖T‖², smooth
+                s2 = np.sum(T.real ** 2 + T.imag ** 2, axis=(1, 2))
+                G = 2.0 * np.real(np.einsum("mai,maj,mbj->mib", L, T.conj(), R))
+            else:  # top singular pair: dσ̄ = Re(u^H dT v)
+                U, sv, Vh = np.linalg.svd(T)
+                u, v = U[:, :, 0], Vh[:, 0, :].conj()
+                s2 = sv[:, 0] ** 2
+                G = 2.0 * sv[:, 0, None, None] * np.real(np.einsum("ma,mai,mbj,mj->mib", u.conj(), L, R, v))
+            s2 = np.maximum(s2, 1e-300)
+            vals.append(0.5 * np.log(s2))
+            grads.append((G.reshape(w.size, -1) @ Jf.T) / (2.0 * s2)[:, None])
+        free = _free_mask(lam, p.fixed)
+        lf = lam[free]
+        CV = C2a @ V[:, free]          # (nk+ny, nf)
+        WB = Vi[free] @ B2a            # (nf, nk+nu)
+        if S1 is not None:
+            CV = S2 @ CV
+            WB = WB @ S1
+        # dλ_j / dK̃ = (WB[j]^T CV[:, j]^T), flattened like K̃, then through the structure's Jacobian
+        dl = np.einsum("jb,aj->jba", WB, CV).reshape(lf.size, -1) @ Jf.T
+        gre, gim = dl.real, dl.imag
+        reg = self.region
+        pv, pg = [lf.real + self.alpha], [gre]
+        if reg.min_damping > 0:
+            beta = np.arccos(reg.min_damping)
+            pv.append(lf.real * np.sin(beta) + np.abs(lf.imag) * np.cos(beta))
+            pg.append(np.sin(beta) * gre + np.cos(beta) * np.sign(lf.imag)[:, None] * gim)
+        if np.isfinite(reg.max_frequency):
+            wm = reg.max_frequency
+            pv.append((lf.real ** 2 + lf.imag ** 2) / wm - wm)
+            pg.append(2.0 * (lf.real[:, None] * gre + lf.imag[:, None] * gim) / wm)
+        pv, pg = np.concatenate(pv), np.vstack(pg)
+        npar = theta.size
+        return (np.concatenate(vals) if vals else np.zeros(0),
+                np.vstack(grads) if grads else np.zeros((0, npar)), pv, pg, lf)
+
+    def refine(self, pt, band: float, keep: float = 0.5) -> int:
+        """Add the exact peaks (and local maxima within ``band`` of the top) of each channel to its grid, and drop
+        the grid points below ``keep`` times the criterion (they bind nowhere near; the exact check after every
+        round catches a channel that rises again)."""
+        added = 0
+        for k, ev in enumerate(pt.evals if self.objective and pt.evals else []):
+            ws = [w for w, _ in _local_peaks(ev, (1.0 - band) * pt.f, pt.wpk[k], pt.norms[k])] + [pt.wpk[k]]
+            ws = np.array([w for w in ws if np.isfinite(w)])
+            ws = np.unique(np.r_[ws, np.outer(ws[ws > 0], (0.9, 0.97, 1.03, 1.1)).ravel()])  # the peaks' shoulders
+            g = self.grids[k]
+            g = g[ev.sigma(g) >= keep * pt.f] if g.size else g
+            new = ws[~np.isin(np.round(ws, 12), np.round(g, 12))]
+            added += new.size
+            self.grids[k] = np.unique(np.r_[g, new])
+        return added
+
+
+class _PoleStack:
+    """Constraint-only plants of equal size, evaluated together (one batched eigen-decomposition per θ)."""
+
+    def __init__(self, probs: list, regions: list[PoleRegion | None], stab_margin: float):
+        self.probs = probs
+        self.structure = probs[0].structure
+        self.A = np.stack([p.aug[0] for p in probs])
+        self.B2 = np.stack([p.aug[2] for p in probs])
+        self.C2 = np.stack([p.aug[4] for p in probs])
+        self.regions = [r if r is not None else PoleRegion() for r in regions]
+        self.alpha = np.array([max(r.min_decay, stab_margin) for r in self.regions])
+        self.beta = np.array([np.arccos(r.min_damping) if r.min_damping > 0 else np.nan for r in self.regions])
+        self.wmax = np.array([r.max_frequency for r in self.regions])
+        self.fixed = [p.fixed for p in probs]
+
+    @staticmethod
+    def usable(probs: list) -> bool:
+        return (len(probs) > 1 and len({p.aug[0].shape for p in probs}) == 1 and len({p.fixed.size for p in probs}) == 1
+                and all(p.D22zero for p in probs))
+
+    def terms(self, theta: NDArray):
+        Kt = self.structure.ktilde(theta)
+        Acl = self.A + self.B2 @ Kt @ self.C2
+        try:
+            lam, V = np.linalg.eig(Acl)
+            Vi = np.linalg.inv(V)
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(Vi)) or np.abs(Vi).max() * np.abs(V).max() > 1e10:
+            return None
+        m, n = lam.shape
+        free = np.stack([_free_mask(lam[k], self.fixed[k]) for k in range(m)])
+        Jf = self.structure.jacobian(theta).reshape(self.structure.n_params, -1)
+        CV = self.C2 @ V           # (m, nk+ny, n)
+        WB = Vi @ self.B2          # (m, n, nk+nu)
+        dl = np.einsum("mjb,maj->mjba", WB, CV).reshape(m, n, -1) @ Jf.T  # (m, n, npar)
+        lf, dlf = lam[free], dl[free]  # model by model, free poles only
+        owner = np.nonzero(free)[0]
+        gre, gim = dlf.real, dlf.imag
+        pv, pg = [lf.real + self.alpha[owner]], [gre]
+        b = self.beta[owner]
+        if np.any(np.isfinite(b)):
+            bb = np.where(np.isfinite(b), b, np.pi / 2)  # β = π/2: the damping row repeats the decay row's sign
+            keep = np.isfinite(b)
+            pv.append((lf.real * np.sin(bb) + np.abs(lf.imag) * np.cos(bb))[keep])
+            pg.append((np.sin(bb)[:, None] * gre + (np.cos(bb) * np.sign(lf.imag))[:, None] * gim)[keep])
+        wm = self.wmax[owner]
+        if np.any(np.isfinite(wm)):
+            keep = np.isfinite(wm)
+            w = wm[keep]
+            pv.append((lf.real[keep] ** 2 + lf.imag[keep] ** 2) / w - w)
+            pg.append(2.0 * (lf.real[keep, None] * gre[keep] + lf.imag[keep, None] * gim[keep]) / w[:, None])
+        return np.zeros(0), np.zeros((0, theta.size)), np.concatenate(pv), np.vstack(pg), (lam, free)
+
+    def margin(self, lam_free) -> float:
+        lam, free = lam_free
+        if np.max(lam.real) >= 0:
+            return np.inf
+        return max(max(r.margin(lam[k][free[k]]), float(np.max(lam[k][free[k]].real)) + a)
+                   for k, (r, a) in enumerate(zip(self.regions, self.alpha)))
+
+
+def _phase_one(terms, theta: NDArray, max_iter: int, depth: float = 1e-2) -> NDArray:
+    """Drive θ into every model's pole region (SQP on ``min s, pole constraints ≤ s, s ≥ −depth``): the H∞ phase
+    then starts feasible. Returns θ unchanged if it already is, or the best point reached."""
+    from scipy.optimize import minimize  # lazy: design toolkit only
+
+    tt = terms(theta)
+    if tt is None or tt[2].size == 0 or float(np.max(tt[2])) <= 0.0:
+        return theta
+    npar = theta.size
+    n_con = tt[2].size
+
+    def con(z):
+        t = terms(z[:-1])
+        return np.full(n_con, -1e3) if t is None else z[-1] - t[2]
+
+    def con_jac(z):
+        t = terms(z[:-1])
+        if t is None:
+            return np.zeros((n_con, npar + 1))
+        return np.hstack([-t[3], np.ones((n_con, 1))])
+
+    x0 = np.r_[theta, float(np.max(tt[2])) + 1e-3]
+    res = minimize(lambda z: z[-1], x0, jac=lambda z: np.r_[np.zeros(npar), 1.0], method="SLSQP",
+                   bounds=[(None, None)] * npar + [(-depth, None)],
+                   constraints=[{"type": "ineq", "fun": con, "jac": con_jac}], options={"maxiter": max_iter, "ftol": 1e-9})
+    z = res.x
+    t = terms(z[:-1]) if np.all(np.isfinite(z)) else None
+    return z[:-1] if t is not None and float(np.max(t[2])) < float(np.max(tt[2])) else theta
+
+
+def epigraph_descent(models: Sequence[tuple[object, bool, PoleRegion | None]], theta0: NDArray, *,
+                     max_iter: int = 200, rtol: float = 1e-7, grid_rtol: float = 1e-5, rounds: int = 20,
+                     peak_band: float = 0.2, stab_margin: float = 1e-6, budget: int = 600) -> EpigraphResult:
+    """SQP descent from ``theta0``.
+
+    Parameters
+    ----------
+    models : sequence of (problem, objective, region)
+        ``problem``: a :class:`structured._Problem` (plant, structure and channels); ``objective``: whether its
+        channel norms enter the criterion; ``region``: its pole constraints (or None: stability only).
+    theta0 : starting parameters (need not be feasible).
+    max_iter : SLSQP iterations per grid round.
+    rtol : SLSQP's tolerance on the objective (log γ), i.e. a relative tolerance on γ.
+    grid_rtol : stop refining when the exact γ exceeds the grid value by less than this (relative).
+    budget : SLSQP iterations allowed over all rounds (a start that needs more is stopped at its best point).
+    """
+    from scipy.optimize import minimize  # lazy: design toolkit only
+
+    ms: list = [_Model(p, obj, reg, stab_margin) for p, obj, reg in models if obj]
+    cons = [(p, reg) for p, obj, reg in models if not obj]
+    groups: dict = {}
+    for p, reg in cons:
+        groups.setdefault((p.aug[0].shape, p.fixed.size, p.D22zero), []).append((p, reg))
+    stacks = []
+    for grp in groups.values():
+        probs = [p for p, _ in grp]
+        if _PoleStack.usable(probs):
+            stacks.append(_PoleStack(probs, [r for _, r in grp], stab_margin))
+        else:
+            ms += [_Model(p, False, r, stab_margin) for p, r in grp]
+    parts_all = ms + stacks
+    npar = theta0.size
+    cache: dict = {}
+
+    def terms(th):
+        key = th.tobytes()
+        if key not in cache:
+            cache.clear()
+            parts = [m.terms(th) for m in parts_all]
+            if any(t is None for t in parts):
+                cache[key] = None
+            else:
+                cache[key] = (np.concatenate([t[0] for t in parts]), np.vstack([t[1] for t in parts]),
+                              np.concatenate([t[2] for t in parts]), np.vstack([t[3] for t in parts]),
+                              [t[4] for t in parts])
+        return cache[key]
+
+    def exact(th):
+        """Exact γ over the objective models and the pole margin over all (inf when unstable / ill-posed)."""
+        tt = terms(th)
+        if tt is None:
+            return np.inf, np.inf, None
+        g, pm, pts = -np.inf, -np.inf, []
+        for m, lam in zip(parts_all, tt[4]):
+            if isinstance(m, _PoleStack):
+                pm = max(pm, m.margin(lam))
+                continue
+            lam_all = np.linalg.eigvals(m.prob.closed_loop(th)[0])
+            if np.max(lam_all.real) >= 0:
+                return np.inf, np.inf, None
+            pm = max(pm, m.region.margin(lam), float(np.max(lam.real)) + m.alpha if lam.size else -np.inf)
+            if m.objective:
+                m.prob.wguess = [None] * len(m.prob.channels)
+                pt = m.prob.evaluate(th)
+                if not np.isfinite(pt.f):
+                    return np.inf, np.inf, None
+                g = max(g, pt.f)
+                pts.append((m, pt))
+        return g, pm, pts
+
+    theta0 = _phase_one(terms, np.asarray(theta0, float), max_iter)
+    x = np.r_[np.asarray(theta0, float), 0.0]
+    t0 = terms(x[:-1])
+    if t0 is None:
+        return EpigraphResult(np.asarray(theta0, float), np.inf, np.inf, np.inf, 0, "ill_posed")
+    x[-1] = float(np.max(t0[0])) + 1e-3 if t0[0].size else 0.0
+    scale_fun = 1.0
+
+    def fun(z):
+        return scale_fun * z[-1]
+
+    def fun_jac(z):
+        g = np.zeros(npar + 1)
+        g[-1] = scale_fun
+        return g
+
+    bad = 1e3  # a constraint value that tells SLSQP "far outside" where the loop is ill-posed
+
+    def con(z):
+        tt = terms(z[:-1])
+        if tt is None:
+            return np.full(n_con, -bad)
+        return np.r_[z[-1] - tt[0], -tt[2]]
+
+    def con_jac(z):
+        tt = terms(z[:-1])
+        if tt is None:
+            return np.zeros((n_con, npar + 1))
+        return np.vstack([np.hstack([-tt[1], np.ones((tt[1].shape[0], 1))]),
+                          np.hstack([-tt[3], np.zeros((tt[3].shape[0], 1))])])
+
+    best = None  # (gamma, pole_margin, theta, t)
+    iters = 0
+    status = "max_rounds"
+    for _round in range(rounds):
+        if iters >= budget:
+            status = "budget"
+            break
+        tt = terms(x[:-1])
+        n_con = tt[0].size + tt[2].size
+        res = minimize(fun, x, jac=fun_jac, method="SLSQP", constraints=[{"type": "ineq", "fun": con, "jac": con_jac}],
+                       options={"maxiter": min(max_iter, budget - iters), "ftol": rtol})
+        iters += int(res.nit)
+        z = res.x if np.all(np.isfinite(res.x)) else x
+        g, pm, pts = exact(z[:-1])
+        feasible = np.isfinite(g) and pm <= 1e-7 * (1.0 + abs(g))
+        if feasible and (best is None or g < best[0]):
+            best = (g, pm, z[:-1].copy(), float(np.exp(z[-1])))
+        if not feasible:
+            if best is None and np.isfinite(g) and pts is not None:  # go on from an infeasible but finite point
+                x = np.r_[_phase_one(terms, z[:-1], max_iter), z[-1]]
+                for m, pt in pts:
+                    m.refine(pt, peak_band, keep=0.0)
+                cache.clear()
+                continue
+            status = "infeasible" if best is None else "converged"
+            break
+        if g <= np.exp(z[-1]) * (1.0 + grid_rtol):
+            status = "converged"
+            break
+        added = sum(m.refine(pt, peak_band, keep=0.5 if _round >= 1 else 0.0) for m, pt in pts)
+        cache.clear()
+        x = np.r_[z[:-1], np.log(g)]  # restart from the exact value: the grid constraints then hold
+        if added == 0:
+            status = "grid_stalled"
+            break
+    if best is None:
+        return EpigraphResult(np.asarray(theta0, float), np.inf, np.inf, np.inf, iters, status)
+    return EpigraphResult(best[2], float(best[0]), best[3], float(best[1]), iters, status)
