@@ -185,6 +185,10 @@ class _Certified(Exception):
     pass
 
 
+#: smallest eigenvalue ratio of the D scaling accepted in a certificate (cond(D) <= 1e10)
+_D_COND = 1e-10
+
+
 def mu_upper(M: np.ndarray, blocks: BlockStructure, x0: np.ndarray | None = None, maxiter: int = 200) -> MuUpper:
     """D–G upper bound on ``μ_𝚫(M)`` (Fan–Tits–Doyle, LMI/GEVP form; see the module docstring).
 
@@ -226,6 +230,13 @@ def mu_upper(M: np.ndarray, blocks: BlockStructure, x0: np.ndarray | None = None
             return 1e6, np.zeros_like(x)
         lam = float(lam[0])
         v = vec[:, 0]
+        if lam < best["lam"] or lam <= -1e-9:
+            # a certificate is only as good as the generalized eigenproblem that computes it: with D close to
+            # singular (cond > 1e10) eigh(H, D) loses all its digits and may "certify" any value (seen: bounds
+            # below a value that a vertex of the box attains). Such points are walls, never bounds.
+            ev = np.linalg.eigvalsh(D)
+            if ev[0] <= _D_COND * ev[-1]:
+                return 1e6, -x
         if lam < best["lam"]:
             best["lam"], best["x"] = lam, x.copy()
         if lam <= -1e-9:

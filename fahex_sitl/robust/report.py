@@ -60,8 +60,26 @@ def _fly(vehicle, unc, delta: np.ndarray, seconds: float = 8.0) -> dict:
             "growing": bool(late > early) or bool(cl.diverged) or not np.isfinite(late)}
 
 
+def _call(task):
+    fn, args, kw = task
+    return fn(*args, **kw)
+
+
+def _run_tasks(tasks: list, workers: int | None) -> list:
+    import os
+
+    workers = min(os.cpu_count() or 1, len(tasks)) if workers is None else max(1, int(workers))
+    if workers == 1:
+        return [_call(t) for t in tasks]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+        return list(pool.map(_call, tasks))
+
+
 def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2000, seed: int = 0,
-                 fly: bool = True, lateral_mode: str = "force_first") -> dict:
+                 fly: bool = True, lateral_mode: str = "force_first", workers: int | None = None) -> dict:
     """All figures of the analysis as one JSON-able dict (see the module docstring)."""
     from ..control.artifact import load_cascade
     from ..model.vehicle import default_vehicle
@@ -71,10 +89,13 @@ def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2
     arts = load_cascade(vehicle_hash=v.hash(), dt=0.002) if artifacts is None else artifacts
     unc = cascade_lft(v, arts, k=k, lateral_mode=lateral_mode)
     p0 = unc.N.poles()
-    rs = stability_margin(unc)
-    md = modal_margin(unc, PAPER["sigma"], PAPER["zeta_min"])
-    wc_w = worst_case_gain(thrust_lft(v, arts, k=k))                  # Eq. (12) channel W_e S_d W_d: peaks at DC
-    wc = worst_case_gain(thrust_lft(v, arts, k=k, weighted=False))    # unweighted ‖d → e‖: the paper's 0.0180
+    # four independent computations, two at a time (one per core here): results do not depend on where they ran
+    tasks = [(stability_margin, (unc,), {}),
+             (modal_margin, (unc, PAPER["sigma"], PAPER["zeta_min"]), {}),
+             (worst_case_gain, (thrust_lft(v, arts, k=k, weighted=False),), {}),  # unweighted ‖d → e‖ (paper 0.0180)
+             # the Eq. (12) channel W_e S_d W_d peaks at DC, where m and τ do not act: a coarse grid shows it
+             (worst_case_gain, (thrust_lft(v, arts, k=k),), {"w": np.r_[0.0, np.logspace(-3, 3, 13)]})]
+    rs, md, wc, wc_w = _run_tasks(tasks, workers)
     rng = np.random.default_rng(seed)
     out: dict = {
         "uncertain_parameters": [p.name for p in unc.params], "k": k, "lateral_mode": lateral_mode,

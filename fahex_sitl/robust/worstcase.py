@@ -51,6 +51,9 @@ def _gamma_at(M: np.ndarray, blocks: list[Block], nd: int, g_lo: float, g_hi: fl
         Mg = M.copy()
         Mg[nd:] /= g
         r = mu_upper(Mg, blocks, x0=x, maxiter=80)
+        if r.value > 1.0 and x is not None:  # the warm start can trap BFGS on a kink: once more from D = I, G = 0
+            r2 = mu_upper(Mg, blocks, x0=None, maxiter=200)
+            r = r2 if r2.value < r.value else r
         x = r.x
         return r.value <= 1.0
     if not ok(g_hi):

@@ -18,6 +18,9 @@ controller: {order: 2, decoupled: true}   # one first-order controller per axis 
 synthesis: {starts: 4, seed: 1}   # besides the reduced full-order start: 2 perturbations of it, 2 random points
 limits: {low: [-1.1, -1.1, -0.5236, -0.5236], high: [1.1, 1.1, 0.5236, 0.5236]}  # N (inside the 1.19 N hover set), rad
 # Sect. 4.3: nominal poles (with the 20 ms rotor lag too) at Re <= -0.65 and damping >= 0.7, hard constraints; and
-# the +-20 % box on m, I and the rotor time constants kept in the sector Re < -0.6, damping > 0.55 (multi-model)
+# every vertex and 4 samples of the +-20 % box on m, I and the rotor time constants (multi-model) kept at Re <= -0.6
+# and damping >= 0.68. The loop models lag all six rotors alike; unequal lags cost the cascade up to 0.08 of
+# damping (measured at the worst vertex: 0.62 -> 0.54), so 0.68 here keeps the cascade in the paper's sector
+# Re < -0.6, damping > 0.55 over the whole box, which `fahex-sitl analyze` certifies (docs/design.md)
 poles: {min_decay: 0.65, min_damping: 0.7}
 robust: {box: 0.2, samples: 4, seed: 0, poles: {min_decay: 0.6, min_damping: 0.68}}
