@@ -44,6 +44,9 @@ class ConfigError(ValueError):
         where = f"{source}: {key}: " if key else f"{source}: "
         super().__init__(where + message)
 
+    def __reduce__(self):  # picklable, so that an error raised in a worker process reaches the user as it is
+        return type(self), (self.source, self.key, self.detail)
+
 
 def spec(
     default: Any = dataclasses.MISSING,

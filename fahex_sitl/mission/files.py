@@ -61,6 +61,9 @@ class MissionFileError(ValueError):
         self.detail = message
         super().__init__(f"{source}: {where}: {message}" if where else f"{source}: {message}")
 
+    def __reduce__(self):  # picklable (worker processes)
+        return type(self), (self.source, self.where, self.detail)
+
 
 @dataclass(frozen=True)
 class PlannedHome:
@@ -311,8 +314,10 @@ def parse_plan(text: str, source: str = "<string>", *, validate: bool = True,
 def _read_text(path: Path) -> str:
     try:
         return path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise MissionFileError(str(path), "", f"cannot read: {err}") from None
+    except OSError as err:     # strerror only: str(err) names the file again
+        raise MissionFileError(str(path), "", f"cannot read: {err.strerror or err}") from None
+    except UnicodeDecodeError as err:
+        raise MissionFileError(str(path), "", f"cannot read: not UTF-8 text (byte {err.start})") from None
 
 
 def read_plan(path: str | Path, *, validate: bool = True, max_items: int = DEFAULT_MAX_ITEMS) -> Mission:

@@ -24,7 +24,11 @@ Robustness
 Logs
     ``--tlog PATH``: every packet sent and received, MAVProxy's format (8-byte big-endian µs Unix time, then the raw
     packet), flushed after every loop iteration so that a killed process leaves a readable file (pymavlink
-    ``mavutil.mavlink_connection(PATH)``, ``mavlogdump.py``).
+    ``mavutil.mavlink_connection(PATH)``, ``mavlogdump.py``). One record per packet per direction, as MAVProxy
+    writes it: the same message sent on several links at once (a broadcast, or the same telemetry due on each link)
+    is recorded once, as packed for the first of them.
+    ``--tlog-per-link``: one file per link instead (``PATH`` with the link's name before the suffix,
+    ``sitl.gcs.tlog``), each with everything that link sent and received.
 Stopping
     SIGINT/SIGTERM, ``--duration S`` (wall seconds) or ``--sim-duration S`` (simulated seconds) end the loop
     cleanly: logs closed, a summary line on stderr (``--stats-json PATH`` writes it as JSON). A numerically
@@ -66,6 +70,14 @@ MAX_PEERS = 8
 PEER_TIMEOUT_S = 120.0
 _MAX_SLEEP_S = 0.02
 _RERUN_PERIOD_S = 0.04  # wall seconds between live rerun frames (25 Hz)
+_SEVERITY = {0: "EMERG", 1: "ALERT", 2: "CRIT", 3: "ERROR", 4: "WARN", 5: "NOTICE", 6: "INFO", 7: "DEBUG"}
+
+
+def _packet_key(buf: bytes) -> bytes:
+    """A packet without its sequence number, checksum and signature: equal for one message packed on two links."""
+    if buf[0] == 0xFD:                  # MAVLink 2: magic len incompat compat SEQ sys comp msgid[3] payload
+        return bytes(buf[:4]) + bytes(buf[5:10 + buf[1]])
+    return bytes(buf[:2]) + bytes(buf[3:6 + buf[1]])     # MAVLink 1: magic len SEQ sys comp msgid payload
 
 
 def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
@@ -103,6 +115,7 @@ class DaemonConfig:
     controllers: Path | None = None
     mission: Path | None = None
     tlog: Path | None = None
+    tlog_per_link: bool = False
     duration_s: float | None = None
     sim_duration_s: float | None = None
     params: tuple[tuple[str, float], ...] = ()
@@ -333,17 +346,28 @@ class SitlDaemon:
                 ln.set_signing(cfg.signing)
         self.mav = MavlinkVehicle(self.autopilot, self.params, self.clock, sysid=cfg.sysid,
                                   n_links=len(self.links))
+        self.mav.on_dropped = self._console   # events during an injected MAVLink signal loss still reach the console
         if cfg.mission is not None:
             try:
                 plan = load_mission(cfg.mission)
-            except (MissionFileError, OSError) as err:
-                raise ConfigError(str(cfg.mission), "", str(err)) from None
+            except MissionFileError as err:     # its message already names the file (and the line)
+                raise ConfigError(err.source, err.where, err.detail) from None
+            except OSError as err:
+                raise ConfigError(str(cfg.mission), "", f"cannot read the mission ({err.strerror or err})") from None
             ok, reason = self.mav.preload(plan)
             if not ok:
                 raise ConfigError(str(cfg.mission), "", reason)
         self.pacer = Pacer(float(self.params["SIM_SPEEDUP"]))
         self.chunk = chunk_ticks(self.pacer.speedup, self.loop.dt)
-        self.tlog = TlogWriter(cfg.tlog, self.clock.unix_usec) if cfg.tlog is not None else None
+        self.tlog: TlogWriter | None = None                         # one file: each packet once per direction
+        self.link_tlogs: list[TlogWriter] | None = None             # --tlog-per-link: one file per link
+        if cfg.tlog is not None and cfg.tlog_per_link:
+            path = Path(cfg.tlog)
+            self.link_tlogs = [TlogWriter(path.with_name(f"{path.stem}.{ln.cfg.name}{path.suffix or '.tlog'}"),
+                                          self.clock.unix_usec) for ln in self.links]
+        elif cfg.tlog is not None:
+            self.tlog = TlogWriter(cfg.tlog, self.clock.unix_usec)
+        self.tlogs = ([self.tlog] if self.tlog is not None else []) + (self.link_tlogs or [])
         self.counters: Counter = Counter()
         self._stop: str | None = None
         self._errors_shown = 0
@@ -354,7 +378,31 @@ class SitlDaemon:
         if self._stop is None:
             self._stop = reason
 
+    def _console(self, outs: list) -> None:
+        """Flight events on stderr, as PX4's console shows them, with the simulated time: every broadcast STATUSTEXT
+        (arming, modes, takeoff, landing, failsafes, failures, refusals), every MISSION_ITEM_REACHED, and the lift-off
+        (the landed state turning to TAKEOFF)."""
+        if self.cfg.quiet:
+            return
+        for link_index, msg in outs:
+            kind = msg.get_type()
+            if link_index is not None or kind not in ("STATUSTEXT", "MISSION_ITEM_REACHED", "EXTENDED_SYS_STATE"):
+                continue
+            if kind == "EXTENDED_SYS_STATE":    # broadcast only when the landed state changes
+                if msg.landed_state != 3:       # MAV_LANDED_STATE_TAKEOFF (landing has its own STATUSTEXT)
+                    continue
+                level, text = "INFO", "Takeoff detected"
+            elif kind == "STATUSTEXT":
+                text = msg.text.decode("ascii", "replace") if isinstance(msg.text, bytes) else str(msg.text)
+                level = _SEVERITY.get(int(msg.severity), "INFO")
+                text = text.rstrip("\0")
+            else:
+                level, text = "INFO", f"Mission item {msg.seq} reached"
+            print(f"fahex-sitl: {level:<5} [{self.loop.t:8.2f} s] {text}", file=sys.stderr, flush=True)
+
     def _dispatch(self, outs: list, now: float) -> None:
+        self._console(outs)
+        logged: dict[bytes, int] = {}   # packets of this batch in the tlog (without seq, checksum) -> their link
         for link_index, msg in outs:
             targets = self.links if link_index is None else (self.links[link_index],)
             for ln in targets:
@@ -370,7 +418,11 @@ class SitlDaemon:
                 ln.send(buf, tg)
                 self.counters["tx_msgs"] += 1
                 if self.tlog is not None:
-                    self.tlog.write(buf)
+                    key = _packet_key(buf)
+                    if logged.setdefault(key, ln.index) == ln.index:    # not a copy sent on another link
+                        self.tlog.write(buf)
+                if self.link_tlogs is not None:
+                    self.link_tlogs[ln.index].write(buf)
 
     def _show_error(self, text: str) -> None:
         if self._errors_shown < 20:
@@ -393,6 +445,8 @@ class SitlDaemon:
                     self.counters["rx_msgs"] += 1
                     if self.tlog is not None:
                         self.tlog.write(msg.get_msgbuf())
+                    if self.link_tlogs is not None:
+                        self.link_tlogs[ln.index].write(msg.get_msgbuf())
                     if kind == "SETUP_SIGNING" and msg.target_system in (self.cfg.sysid, 0):
                         self._setup_signing(msg)
                         continue
@@ -484,8 +538,8 @@ class SitlDaemon:
                     self._show_error(f"in the vehicle loop:\n{traceback.format_exc()}")
                     outs = []
                 self._dispatch(outs, now)
-                if self.tlog is not None:
-                    self.tlog.flush()
+                for tl in self.tlogs:
+                    tl.flush()
                 now = clock.now()
                 wait = min(self.pacer.wait(loop.t, now), mav.next_due() - now, _MAX_SLEEP_S)
                 if wait > 0.0:
@@ -506,8 +560,8 @@ class SitlDaemon:
             counters.update({f"mav_{k}": v for k, v in mav.counters.items()})
             counters["pacer_overruns"] = self.pacer.overruns
             summary = RunSummary(reason, float(loop.t), wall, counters)
-            if self.tlog is not None:
-                self.tlog.close()
+            for tl in self.tlogs:
+                tl.close()
             if recorder is not None:
                 recorder.close()
             for ln in self.links:
@@ -555,7 +609,10 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
                    help="start position and heading (default PX4's 47.397742,8.545594,488,0); write "
                         "--home=LAT,... when LAT is negative")
     p.add_argument("--mission", type=Path, default=None, help="preload a mission (QGC WPL 110 or .plan)")
-    p.add_argument("--tlog", type=Path, default=None, help="write a MAVProxy-format .tlog of both directions")
+    p.add_argument("--tlog", type=Path, default=None,
+                   help="write a MAVProxy-format .tlog: every packet once per direction")
+    p.add_argument("--tlog-per-link", action="store_true",
+                   help="with --tlog: one file per link instead (sitl.tlog -> sitl.gcs.tlog, sitl.api.tlog, ...)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S wall-clock seconds")
     p.add_argument("--sim-duration", type=float, default=None, metavar="S",
                    help="stop after S simulated seconds (soak runs)")
@@ -573,7 +630,8 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
                    help="set a parameter at start-up (repeatable), e.g. RTL_RETURN_ALT=15")
     p.add_argument("--seed", type=int, default=0, help="seed of sensor noise and turbulence")
     p.add_argument("--stats-json", type=Path, default=None, help="write the run summary as JSON at exit")
-    p.add_argument("--quiet", action="store_true", help="no start-up and summary lines on stderr")
+    p.add_argument("--quiet", action="store_true",
+                   help="nothing on stderr but errors: no start-up, flight-event and summary lines")
     p.add_argument("--signing-key", type=str, default=None, metavar="KEY",
                    help="MAVLink 2 signing: 64 hex digits, or a passphrase (key = SHA-256, as MAVProxy's 'signing "
                         "setup'); unsigned, wrongly signed and replayed packets are then rejected and counted")
@@ -618,13 +676,15 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
             params.append((name.strip(), float(value)))
         except ValueError:
             raise ConfigError("--param", spec, "expected NAME=VALUE with a number") from None
+    if args.tlog_per_link and args.tlog is None:
+        raise ConfigError("--tlog-per-link", "", "needs --tlog PATH (the per-link files are named after it)")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError("--duration", "", f"must be > 0 seconds, got {args.duration}")
     if args.sim_duration is not None and not (math.isfinite(args.sim_duration) and args.sim_duration > 0):
         raise ConfigError("--sim-duration", "", f"must be > 0 seconds, got {args.sim_duration}")
     return DaemonConfig(links=tuple(links), instance=n, speedup=float(args.speedup), home=home,
                         vehicle=args.vehicle, controllers=args.controllers,
-                        mission=args.mission, tlog=args.tlog,
+                        mission=args.mission, tlog=args.tlog, tlog_per_link=bool(args.tlog_per_link),
                         duration_s=args.duration, sim_duration_s=args.sim_duration, params=tuple(params),
                         seed=int(args.seed),
                         stats_json=args.stats_json, quiet=bool(args.quiet), rerun=args.rerun,

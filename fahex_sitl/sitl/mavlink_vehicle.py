@@ -283,6 +283,7 @@ class MavlinkVehicle:
             self.add_link()
         self.counters: Counter = Counter()
         self.signal_lost = False  # MAV_CMD_INJECT_FAILURE of the MAVLink signal
+        self.on_dropped: Callable[[list], None] | None = None   # sees what the lost signal drops (a console)
         self._peer_link: dict[tuple[int, int], int] = {}
         self._cmd_cache: dict[tuple, tuple[float, int]] = {}
         self._syncing = False
@@ -369,6 +370,8 @@ class MavlinkVehicle:
         out = self._convert(list(events) + self.ap.drain_events(), now)
         if self.signal_lost:  # nothing goes out (the timers still run, so retries resume on restore)
             self.counters["tx_dropped_signal_lost"] += len(out)
+            if self.on_dropped is not None:
+                self.on_dropped(out)
             self.mission_server.tick(now)
             return []
         for m in self.mission_server.tick(now):

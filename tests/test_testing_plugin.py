@@ -1,0 +1,84 @@
+"""``fahex_sitl.testing`` and its pytest plugin (issue 13): a user's own test file flies two vehicles at once through
+the ``fahex_sitl`` fixture, a failing test's report carries the daemon logs and tlogs, and the class works as a
+context manager outside pytest."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fahex_sitl.testing import Sitl, SitlError
+from sitl_helpers import MISSIONS, ROOT, download_mission, read_all_params, warm_numba_cache
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _warm():
+    warm_numba_cache()
+
+
+def readme_example() -> str:
+    """The README's complete example test file (the fenced block that starts with ``# test_two_vehicles.py``)."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    m = re.search(r"```python\n(# test_two_vehicles\.py.*?)```", text, re.S)
+    assert m, "README has no '# test_two_vehicles.py' example"
+    return m.group(1)
+
+
+def run_user_pytest(directory: Path, *args: str) -> subprocess.CompletedProcess:
+    """pytest in ``directory`` as a user runs it: the plugin comes from the installed package's entry point only."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTEST_ADDOPTS", "PYTEST_PLUGINS", "PYTHONPATH",
+                                                              "PYTEST_DISABLE_PLUGIN_AUTOLOAD", "MAVLINK20")}
+    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args],
+                          cwd=directory, env=env, capture_output=True, text=True, timeout=600)
+
+
+def test_users_test_file_flies_two_vehicles_at_once(tmp_path):
+    assert ROOT not in tmp_path.parents                       # outside the repository: no conftest, no pyproject
+    (tmp_path / "test_two_vehicles.py").write_text(readme_example())
+    r = run_user_pytest(tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "1 passed" in r.stdout
+
+
+def test_failing_test_report_carries_daemon_log_and_tlog(tmp_path):
+    (tmp_path / "test_fails.py").write_text(
+        "def test_fails(fahex_sitl):\n"
+        "    v = fahex_sitl(speedup=10)\n"
+        "    conn = v.connect()\n"
+        "    assert conn.target_system == 99, 'deliberate failure'\n")
+    r = run_user_pytest(tmp_path, "--junitxml", str(tmp_path / "report.xml"))
+    assert r.returncode == 1, r.stdout + r.stderr
+    out = r.stdout
+    assert "deliberate failure" in out
+    assert "fahex_sitl sysid 1 daemon log" in out and "fahex-sitl: ready" in out
+    tlog = re.search(r"(\S+sitl_1\.tlog) \((\d+) bytes", out)
+    assert tlog and Path(tlog.group(1)).exists() and int(tlog.group(2)) > 0, out
+    assert 'name="fahex_sitl_1_tlog"' in (tmp_path / "report.xml").read_text()
+
+
+def test_context_manager_with_mission_params_and_signing(tmp_path):
+    with Sitl(speedup=10, mission=MISSIONS / "square.waypoints", params={"RTL_RETURN_ALT": 17},
+              signing_key="a test passphrase", home=(47.0, 8.0, 400.0), sysid=7, workdir=tmp_path) as v:
+        conn = v.connect()
+        assert conn.target_system == 7 == v.sysid
+        assert read_all_params(conn)["RTL_RETURN_ALT"] == pytest.approx(17.0)
+        assert len(download_mission(conn)) == 6
+        pos = conn.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=10)
+        assert abs(pos.lat / 1e7 - 47.0) < 1e-4 and abs(pos.lon / 1e7 - 8.0) < 1e-4
+        assert pos.get_signed()                               # the vehicle signs: the key reached it
+        conn.close()
+    assert v.returncode == 0 and v.stats["reason"] == "SIGTERM"
+    assert v.stats["signing_good"] > 0 and v.stats.get("signing_rejected", 0) == 0
+    assert v.tlog_path.stat().st_size > 0 and "fahex-sitl: stopped (SIGTERM)" in v.log_path.read_text()
+
+
+def test_start_failure_says_why(tmp_path):
+    with pytest.raises(SitlError, match="FOO_BAR: unknown parameter"):
+        Sitl(params={"FOO_BAR": 3}, workdir=tmp_path).start()
