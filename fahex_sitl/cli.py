@@ -3,7 +3,8 @@
 Subcommands: ``run`` (the SITL), ``design`` (H∞ designs and artifacts), ``scenario`` and ``montecarlo``
 (closed-loop runs), ``openloop`` (Sect. 4.1 linear vs nonlinear step), ``attainable`` (Figs. 7–8), ``bench``.
 Commands that produce figures also take ``--json`` and then print one JSON object on stdout.
-A user's mistake (bad YAML, missing file) prints one line ``error: …`` on stderr and exits with status 2.
+A user's mistake (a bad option, bad YAML, a missing or unreadable file, a bad mission file) prints one line
+``error: …`` on stderr and exits with status 2, never a traceback — also when it happens in a worker process.
 """
 
 from __future__ import annotations
@@ -15,7 +16,90 @@ from pathlib import Path
 
 from .config import ConfigError
 
-__all__ = ["main"]
+__all__ = ["main", "OneLineParser", "positive_float", "positive_int", "seed_int", "spread_fraction", "version"]
+
+DESCRIPTION = ("fahex-sitl: MAVLink SITL autopilot of a fully actuated hexacopter, and the tools of its "
+               "H-infinity design (paper figures, scenarios, Monte Carlo, mu-analysis).")
+
+
+def version() -> str:
+    """The installed distribution's version (package metadata)."""
+    from importlib.metadata import PackageNotFoundError, version as dist_version
+
+    try:
+        return dist_version("fahex-sitl")
+    except PackageNotFoundError:   # run from a source tree that was never installed
+        from . import __version__
+
+        return __version__
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a mistake on the command line is one line on stderr (and exit status 2), not the usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
+
+
+def seed_int(text: str) -> int:
+    """argparse type: a random seed, an integer >= 0 (numpy's generators refuse negative seeds)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {n}")
+    return n
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    import math
+
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not (math.isfinite(x) and x > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return x
+
+
+def spread_fraction(text: str) -> float:
+    """argparse type: a relative half-width 0 <= s < 1 (s >= 1 would draw zero or negative masses)."""
+    import math
+
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}") from None
+    if not (math.isfinite(x) and 0.0 <= x < 1.0):
+        raise argparse.ArgumentTypeError(f"must be in [0, 1) (a spread >= 1 draws zero or negative masses), "
+                                         f"got {text}")
+    return x
+
+
+def _user_error(exc: BaseException) -> str | None:
+    """The one line for a user's mistake, or None for a bug (which keeps its traceback)."""
+    from .mission.files import MissionFileError
+
+    if isinstance(exc, (ConfigError, MissionFileError)):
+        return str(exc)
+    if isinstance(exc, OSError) and exc.strerror:
+        where = exc.filename if exc.filename is not None else ""
+        return f"{where}: {exc.strerror}" if where else exc.strerror
+    return None
 
 
 def _emit(args: argparse.Namespace, data: dict, text: str) -> None:
@@ -73,7 +157,8 @@ def cmd_attainable(args: argparse.Namespace) -> int:
     radii = np.hypot(poly[:, 0], poly[:, 1])
     edges = np.vstack([poly, poly[:1]])
     seg = edges[1:] - edges[:-1]
-    inner = float(np.min(np.abs(np.cross(seg, -edges[:-1])) / np.linalg.norm(seg, axis=1)))
+    cross = seg[:, 0] * -edges[:-1, 1] - seg[:, 1] * -edges[:-1, 0]     # 2-D cross product (distance to origin)
+    inner = float(np.min(np.abs(cross) / np.linalg.norm(seg, axis=1)))
     names = ("Fx", "Fy", "Fz", "tau_x", "tau_y", "tau_z")
     ranges = {n: list(axis_range(v, i)) for i, n in enumerate(names)}
     afs = attainable_polytope(v, "force")
@@ -209,7 +294,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     """Issue 4: Monte Carlo over m, I and the six motor time constants (uniform within ±spread)."""
     from .scenarios.montecarlo import monte_carlo
 
-    mc = monte_carlo(args.file, draws=args.draws, spread=args.spread, seed=args.seed)
+    mc = monte_carlo(args.file, draws=args.draws, spread=args.spread, seed=args.seed,
+                     progress=not args.json)
     figs = []
     if not args.no_plots:
         from .scenarios.montecarlo import plot_monte_carlo
@@ -258,7 +344,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="fahex-sitl", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="fahex-sitl", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"fahex-sitl {version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     def common(p: argparse.ArgumentParser, figures: bool = True) -> None:
@@ -270,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("openloop", help="Sect. 4.1: linear vs nonlinear open-loop step (Figs. 5-6)")
     common(p)
-    p.add_argument("--duration", type=float, default=3.0, help="seconds (default 3)")
+    p.add_argument("--duration", type=positive_float, default=3.0, help="seconds (default 3)")
     p.add_argument("--wrench", type=float, nargs=6, metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"),
                    help="total body wrench, N and N m (default: the paper's)")
     p.set_defaults(func=cmd_openloop)
@@ -284,12 +371,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loops", type=Path, default=None, help="directory of loop YAMLs (default: the shipped ones)")
     p.add_argument("--output", type=Path, default=Path("out/controllers"), help="artifact directory")
     p.add_argument("--install", action="store_true", help="write the artifacts into the package (shipped defaults)")
-    p.add_argument("--control-hz", type=float, default=500.0, help="control rate for the discretisation")
+    p.add_argument("--control-hz", type=positive_float, default=500.0, help="control rate for the discretisation")
     p.set_defaults(func=cmd_design)
 
     p = sub.add_parser("analyze", help="Sect. 4.3: mu-analysis of the cascade (margins, worst-case gain)")
     common(p)
-    p.add_argument("--draws", type=int, default=2000, help="random parameter draws for the cross-check")
+    p.add_argument("--draws", type=positive_int, default=2000, help="random parameter draws for the cross-check")
     p.add_argument("--no-flight", action="store_true", help="skip the nonlinear flights of the worst case")
     p.set_defaults(func=cmd_analyze)
 
@@ -303,9 +390,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("montecarlo", help="Monte Carlo of a scenario over mass, inertia and motor lags")
     p.add_argument("file", type=Path)
-    p.add_argument("--draws", type=int, default=200)
-    p.add_argument("--spread", type=float, default=0.2, help="relative half-width of the uniform draws")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--draws", type=positive_int, default=200, help="number of random draws, >= 1 (default 200)")
+    p.add_argument("--spread", type=spread_fraction, default=0.2,
+                   help="relative half-width of the uniform draws, 0 <= spread < 1 (default 0.2: ±20 %%)")
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of the draws (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", type=Path, default=Path("out"))
     p.add_argument("--no-plots", action="store_true")
@@ -316,7 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     p.add_argument("--design", action="store_true", help="also time the whole cascade design")
     p.add_argument("--no-sitl", action="store_true", help="skip the MAVLink/UDP benchmarks of the SITL daemon")
-    p.add_argument("--soak", type=float, nargs="?", const=1.0, default=None, metavar="HOURS",
+    p.add_argument("--soak", type=positive_float, nargs="?", const=1.0, default=None, metavar="HOURS",
                    help="soak run instead: HOURS simulated hours of looping missions as fast as possible (default 1)")
     p.set_defaults(func=cmd_bench)
     from .sitl.daemon import add_run_parser
@@ -330,11 +418,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         return 130
+    except Exception as exc:  # noqa: BLE001 - a user's mistake is one line; anything else is a bug: re-raised
+        line = _user_error(exc)
+        if line is None:
+            raise
+        print(f"error: {line}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

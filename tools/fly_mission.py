@@ -4,7 +4,9 @@
 Connects (default ``udpin:0.0.0.0:14550``, where ``fahex-sitl run`` sends its GCS link), waits for the vehicle's
 heartbeat, reads its parameters, uploads a mission (QGC WPL 110 ``.waypoints`` or QGC ``.plan``), arms, starts it,
 prints each MISSION_ITEM_REACHED, returns home if the mission does not end with Return or Land, and waits for the
-landing and the disarm. Exit status 0 when every item was reached and the vehicle disarmed, 1 otherwise.
+landing and the disarm. Exit status 0 when every item was reached and the vehicle disarmed, 1 otherwise, 2 for a
+mistake (an unreadable or bad mission file, an unknown ``--set`` parameter, no vehicle within ``--wait`` seconds),
+always with one line saying what is wrong.
 
     fahex-sitl run &                                   # the SITL (PX4 ports)
     python tools/fly_mission.py missions/square.waypoints
@@ -15,7 +17,6 @@ be read as a recipe: nothing here is specific to our SITL except the PX4 flavour
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -27,7 +28,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from fahex_sitl.mission.files import load_mission  # noqa: E402
+from fahex_sitl.cli import OneLineParser, positive_float  # noqa: E402
+from fahex_sitl.mission.files import MissionFileError, load_mission  # noqa: E402
 
 mavlink = mavutil.mavlink
 
@@ -154,34 +156,88 @@ def fly(conn, mission, *, timeout: float = 600.0, log=print) -> bool:
     return ok
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("mission", type=Path, nargs="?", default=Path(__file__).resolve().parent.parent
-                    / "missions" / "square.waypoints", help="QGC WPL 110 or .plan file (default: square)")
-    ap.add_argument("--connect", default="udpin:0.0.0.0:14550", help="pymavlink connection string")
-    ap.add_argument("--timeout", type=float, default=600.0, help="seconds for the whole flight")
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="set a parameter before flying (e.g. RTL_RETURN_ALT=15)")
-    args = ap.parse_args(argv)
+class Mistake(Exception):
+    """A user's mistake: printed as one line, exit status 2."""
+
+
+def parse_sets(specs: list[str]) -> list[tuple[str, float]]:
+    """``--set NAME=VALUE`` options, checked before anything is sent."""
+    out = []
+    for spec in specs:
+        name, eq, value = spec.partition("=")
+        try:
+            if not eq or not name.strip():
+                raise ValueError
+            out.append((name.strip(), float(value)))
+        except ValueError:
+            raise Mistake(f"--set {spec}: expected NAME=VALUE with a number") from None
+    return out
+
+
+def set_param(conn, name: str, value: float, timeout: float = 3.0) -> float:
+    """PARAM_SET, then the vehicle's PARAM_VALUE for it (re-sent until it comes)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        conn.mav.param_set_send(conn.target_system, conn.target_component, name.encode(), value,
+                                mavlink.MAV_PARAM_TYPE_REAL32)
+        m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5,
+                            condition=f"PARAM_VALUE.param_id=={name!r}")
+        if m is not None:
+            return m.param_value
+    raise TimeoutError(f"the vehicle did not confirm {name}")
+
+
+def run(args) -> int:
+    sets = parse_sets(args.set)
     mission = load_mission(args.mission)
     conn = mavutil.mavlink_connection(args.connect, source_system=245, source_component=190)
-    hb = wait_vehicle(conn)
+    print(f"waiting up to {args.wait:g} s for a vehicle heartbeat on {args.connect} "
+          f"(start one with: fahex-sitl run) ...", flush=True)
+    try:
+        hb = wait_vehicle(conn, timeout=args.wait)
+    except TimeoutError:
+        raise Mistake(f"no vehicle heartbeat on {args.connect} within {args.wait:g} s: is a vehicle running and "
+                      f"sending there? (fahex-sitl run sends its GCS link to 14550; see --connect)") from None
     print(f"vehicle {conn.target_system}:{conn.target_component}, {mavutil.mode_string_v10(hb)}")
     params = read_params(conn)
     print(f"{len(params)} parameters, MIS_TAKEOFF_ALT {params.get('MIS_TAKEOFF_ALT', math.nan):.1f} m, "
           f"RTL_RETURN_ALT {params.get('RTL_RETURN_ALT', math.nan):.1f} m")
-    for spec in args.set:
-        name, _, value = spec.partition("=")
-        conn.mav.param_set_send(conn.target_system, conn.target_component, name.encode(), float(value),
-                                mavlink.MAV_PARAM_TYPE_REAL32)
-        deadline = time.monotonic() + 3.0
-        m = None
-        while time.monotonic() < deadline and (m is None or m.param_id != name):
-            m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
-        print(f"set {name} -> {m.param_value if m is not None and m.param_id == name else '?'}")
+    unknown = [name for name, _ in sets if name not in params]
+    if unknown:
+        raise Mistake(f"--set {unknown[0]}: the vehicle has no such parameter; nothing was flown")
+    for name, value in sets:
+        got = set_param(conn, name, value)
+        if not math.isclose(got, value, rel_tol=1e-6, abs_tol=1e-6):
+            raise Mistake(f"--set {name}={value:g}: the vehicle kept {got:g} (out of range?); nothing was flown")
+        print(f"set {name} -> {got:g}")
     upload(conn, mission)
     print(f"uploaded {len(mission)} items from {args.mission}")
     return 0 if fly(conn, mission, timeout=args.timeout) else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = OneLineParser(prog="fly_mission.py", description=__doc__.splitlines()[0])
+    ap.add_argument("mission", type=Path, nargs="?", default=Path(__file__).resolve().parent.parent
+                    / "missions" / "square.waypoints", help="QGC WPL 110 or .plan file (default: square)")
+    ap.add_argument("--connect", default="udpin:0.0.0.0:14550", help="pymavlink connection string")
+    ap.add_argument("--wait", type=positive_float, default=60.0, help="seconds to wait for the vehicle (default 60)")
+    ap.add_argument("--timeout", type=positive_float, default=600.0, help="seconds for the whole flight")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="set a parameter before flying (e.g. RTL_RETURN_ALT=15); an unknown name stops here")
+    args = ap.parse_args(argv)
+    try:
+        return run(args)
+    except (Mistake, MissionFileError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:            # a connection string pymavlink cannot open
+        print(f"error: --connect {args.connect}: {err.strerror or err}", file=sys.stderr)
+        return 2
+    except (TimeoutError, RuntimeError) as err:   # the vehicle stopped answering, or refused the mission
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
 
 
 if __name__ == "__main__":

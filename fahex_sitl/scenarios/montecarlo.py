@@ -22,10 +22,22 @@ METRICS = ("rms_pos_error", "max_pos_error", "max_tilt_deg", "saturated_time", "
 
 def draw_perturbations(n: int, spread: float, seed: int) -> list[Perturbation]:
     """``n`` reproducible draws: 10 independent uniform factors in [1 − spread, 1 + spread]."""
+    check_draws(n, spread)
     rng = np.random.default_rng(seed)
     f = rng.uniform(1.0 - spread, 1.0 + spread, size=(n, 10))
     return [Perturbation(mass_scale=float(r[0]), inertia_scale=tuple(map(float, r[1:4])),
                          time_constant_scale=tuple(map(float, r[4:10]))) for r in f]
+
+
+def check_draws(draws: int, spread: float) -> None:
+    """ConfigError unless ``draws >= 1`` and ``0 <= spread < 1`` (a spread >= 1 draws zero or negative masses)."""
+    from ..config import ConfigError
+
+    if not (isinstance(draws, (int, np.integer)) and draws >= 1):
+        raise ConfigError("--draws", "", f"must be an integer >= 1, got {draws}")
+    if not (np.isfinite(spread) and 0.0 <= spread < 1.0):
+        raise ConfigError("--spread", "", f"must be in [0, 1) (a spread >= 1 draws zero or negative masses), "
+                                          f"got {spread}")
 
 
 def _one(args) -> dict:
@@ -61,18 +73,33 @@ class MonteCarloResult:
 
 
 def monte_carlo(path: str | Path, draws: int = 200, spread: float = 0.2, seed: int = 0,
-                workers: int | None = None) -> MonteCarloResult:
-    """Run ``draws`` perturbed copies of the scenario at ``path`` (in parallel processes)."""
+                workers: int | None = None, progress: bool = False) -> MonteCarloResult:
+    """Run ``draws`` perturbed copies of the scenario at ``path`` (in parallel processes).
+
+    The scenario is read here first, so that a mistake in it is one ConfigError before any worker starts (errors
+    in a worker come back as they are: ConfigError pickles). ``progress``: a bar on stderr if it is a terminal.
+    """
+    from ..progress import bar
+
     t0 = time.perf_counter()
+    check_draws(draws, spread)
+    name = load_scenario(path).name
     perts = draw_perturbations(draws, spread, seed)
     jobs = [(str(path), p) for p in perts]
     workers = workers or min(2, os.cpu_count() or 1)
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            runs = list(ex.map(_one, jobs, chunksize=4))
-    else:
-        runs = [_one(j) for j in jobs]
-    return MonteCarloResult(load_scenario(path).name, runs, spread, time.perf_counter() - t0)
+    with bar(total=draws, desc=f"Monte Carlo {name}", unit="draw", enabled=progress) as b:
+        if workers > 1:
+            with ProcessPoolExecutor(max_workers=min(workers, draws)) as ex:
+                runs = []
+                for r in ex.map(_one, jobs, chunksize=max(1, min(4, draws // (2 * workers)))):
+                    runs.append(r)
+                    b.update()
+        else:
+            runs = []
+            for j in jobs:
+                runs.append(_one(j))
+                b.update()
+    return MonteCarloResult(name, runs, spread, time.perf_counter() - t0)
 
 
 def plot_monte_carlo(mc: MonteCarloResult, out_dir: str | Path) -> Path:

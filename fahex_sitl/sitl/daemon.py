@@ -604,7 +604,8 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--speedup", type=float, default=1.0,
                    help="simulated seconds per wall second (default 1; 0 = as fast as possible)")
     p.add_argument("--instance", type=int, default=0,
-                   help="instance N: sysid N+1, every default port +N (default 0)")
+                   help="instance N (0..253): sysid N+1, GCS link on local port 18570+N and API link 14580+N -> "
+                        "14540+N; the GCS link still sends to 14550 for every N, as PX4 does (default 0)")
     p.add_argument("--home", type=str, default=None, metavar="LAT,LON,ALT[,YAW]",
                    help="start position and heading (default PX4's 47.397742,8.545594,488,0); write "
                         "--home=LAT,... when LAT is negative")
@@ -628,7 +629,9 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
                    help="where the API link sends (default 127.0.0.1:14540+N)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter at start-up (repeatable), e.g. RTL_RETURN_ALT=15")
-    p.add_argument("--seed", type=int, default=0, help="seed of sensor noise and turbulence")
+    from ..cli import seed_int
+
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of sensor noise and turbulence (>= 0)")
     p.add_argument("--stats-json", type=Path, default=None, help="write the run summary as JSON at exit")
     p.add_argument("--quiet", action="store_true",
                    help="nothing on stderr but errors: no start-up, flight-event and summary lines")

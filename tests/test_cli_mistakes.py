@@ -1,0 +1,134 @@
+"""Bad input everywhere (issue 13): each mistake gives exit status 2 and one line ``error: …`` on stderr naming
+what is wrong, never a traceback — for every subcommand, for the scripts in ``tools/``, and for errors raised in
+the Monte Carlo worker processes. Plus ``--version`` and a ``--help`` without reStructuredText markup."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from sitl_helpers import MISSIONS, ROOT
+
+CLI = [sys.executable, "-m", "fahex_sitl.cli"]
+TOOLS = ROOT / "tools"
+
+
+def run(cmd, timeout=300, **kw):
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kw)
+
+
+def assert_one_line(r, *words):
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr + r.stdout, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+WAYPOINTS = str(MISSIONS / "paper_5_2_waypoints.yaml")
+
+
+@pytest.mark.parametrize("args, words", [
+    (["montecarlo", "/nonexistent/scn.yaml", "--draws", "2"], ["/nonexistent/scn.yaml", "not found"]),
+    (["montecarlo", WAYPOINTS, "--draws", "0"], ["--draws", ">= 1", "got 0"]),
+    (["montecarlo", WAYPOINTS, "--draws", "-3"], ["--draws", "got -3"]),
+    (["montecarlo", WAYPOINTS, "--draws", "many"], ["--draws", "'many'"]),
+    (["montecarlo", WAYPOINTS, "--spread", "-0.5"], ["--spread", "[0, 1)", "got -0.5"]),
+    (["montecarlo", WAYPOINTS, "--spread", "2"], ["--spread", "negative masses", "got 2"]),
+    (["montecarlo", WAYPOINTS, "--spread", "nan"], ["--spread"]),
+    (["montecarlo", WAYPOINTS, "--seed", "-1"], ["--seed", ">= 0"]),
+    (["scenario", "/nonexistent/scn.yaml"], ["/nonexistent/scn.yaml"]),
+    (["scenario", str(MISSIONS / "square.plan")], ["square.plan", "unknown key"]),
+    (["openloop", "--vehicle", "/nonexistent/v.yaml"], ["/nonexistent/v.yaml"]),
+    (["openloop", "--duration", "-1"], ["--duration", "> 0"]),
+    (["openloop", "--wrench", "1", "2"], ["--wrench"]),
+    (["attainable", "--vehicle", str(MISSIONS / "square.waypoints")], ["square.waypoints"]),
+    (["design", "--loops", "/nonexistent/loops"], ["/nonexistent/loops"]),
+    (["design", "--control-hz", "0"], ["--control-hz"]),
+    (["analyze", "--draws", "0"], ["--draws", ">= 1"]),
+    (["bench", "--soak", "-1"], ["--soak", "> 0"]),
+    (["run", "--mission", "/nonexistent/m.plan"], ["/nonexistent/m.plan", "No such file"]),
+    (["run", "--speedup", "fast"], ["--speedup"]),
+    (["run", "--instance", "400"], ["--instance", "0..253"]),
+    (["run", "--param", "FOO"], ["--param", "NAME=VALUE"]),
+    (["run", "--tlog-per-link"], ["--tlog-per-link", "--tlog"]),
+    (["run", "--seed", "-2"], ["--seed"]),
+    (["nosuchcommand"], ["invalid choice"]),
+    ([], ["required"]),
+])
+def test_cli_mistake_is_one_line(args, words, tmp_path):
+    assert_one_line(run([*CLI, *args], cwd=tmp_path), *words)
+
+
+def test_mission_file_error_names_the_path_once(tmp_path):
+    bad = tmp_path / "bad.waypoints"
+    bad.write_text("QGC WPL 110\n0\t1\t3\t16\t0\t0\t0\tnan\t95.0\t8.5\t10\t1\n")
+    line = assert_one_line(run([*CLI, "run", "--mission", str(bad), "--no-gcs", "--no-api", "--listen", "0"]))
+    assert line.count(str(bad)) == 1 and "line 2" in line, line
+
+
+def test_unwritable_output_is_one_line(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert_one_line(run([*CLI, "attainable", "--out", str(blocker / "sub")]), str(blocker / "sub"))
+
+
+def test_monte_carlo_worker_error_reaches_the_user_as_one_line(tmp_path):
+    """The scenario reads fine but names a vehicle file that is missing: the workers fail (a ConfigError, which
+    now pickles back) and the user sees its one line, not a BrokenProcessPool."""
+    scn = tmp_path / "scn.yaml"
+    scn.write_text(open(WAYPOINTS).read().replace("name: paper_5_2_waypoints",
+                                                  "name: broken\nvehicle: missing_vehicle.yaml"))
+    assert_one_line(run([*CLI, "montecarlo", str(scn), "--draws", "2", "--no-plots"]), "missing_vehicle.yaml")
+
+
+def test_version_from_package_metadata():
+    from importlib.metadata import version
+
+    r = run([*CLI, "--version"])
+    assert r.returncode == 0 and r.stdout.strip() == f"fahex-sitl {version('fahex-sitl')}"
+
+
+@pytest.mark.parametrize("sub", [[], ["run"], ["montecarlo"], ["scenario"], ["design"]])
+def test_help_has_no_rst_markup(sub):
+    r = run([*CLI, *sub, "--help"])
+    assert r.returncode == 0 and "``" not in r.stdout and ":class:" not in r.stdout, r.stdout
+
+
+# ---- tools/ --------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("script, args, words", [
+    ("fly_mission.py", ["/nonexistent/m.plan"], ["/nonexistent/m.plan"]),
+    ("fly_mission.py", ["--set", "RTL_RETURN_ALT"], ["--set", "NAME=VALUE"]),
+    ("fly_mission.py", ["--timeout", "0"], ["--timeout"]),
+    ("fly_mission.py", ["--connect", "udpin:nohost.invalid:5", "--wait", "1"], ["--connect"]),
+    ("openloop_compare.py", ["--duration", "0"], ["--duration"]),
+    ("attainable_sets.py", ["--vehicle", "/nonexistent/v.yaml"], ["/nonexistent/v.yaml"]),
+    ("design_figures.py", ["--loops", "/nonexistent/loops"], ["/nonexistent/loops"]),
+    ("paper_scenarios.py", ["--frobnicate"], ["--frobnicate"]),
+])
+def test_tool_mistake_is_one_line(script, args, words, tmp_path):
+    assert_one_line(run([sys.executable, str(TOOLS / script), *args], cwd=tmp_path), *words)
+
+
+def test_fly_mission_without_a_vehicle_says_what_it_waits_for(tmp_path):
+    from fahex_sitl.testing import free_udp_port
+
+    url = f"udpin:127.0.0.1:{free_udp_port()}"
+    r = run([sys.executable, str(TOOLS / "fly_mission.py"), "--connect", url, "--wait", "1"], cwd=tmp_path)
+    assert f"waiting up to 1 s for a vehicle heartbeat on {url}" in r.stdout
+    assert_one_line(r, "no vehicle heartbeat", url)
+
+
+@pytest.mark.slow
+def test_fly_mission_unknown_parameter_is_refused_before_flying(fahex_sitl, tmp_path):
+    v = fahex_sitl(speedup=10)
+    r = run([sys.executable, str(TOOLS / "fly_mission.py"), "--connect", v.pymavlink_url, "--set", "FOO_BAR=3",
+             "--wait", "60"], cwd=tmp_path)
+    assert_one_line(r, "--set FOO_BAR", "no such parameter")
+    assert "uploaded" not in r.stdout and "armed" not in r.stdout
+    v.stop()
+    assert "Armed" not in v.log
