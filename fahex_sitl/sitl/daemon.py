@@ -73,6 +73,27 @@ _RERUN_PERIOD_S = 0.04  # wall seconds between live rerun frames (25 Hz)
 _SEVERITY = {0: "EMERG", 1: "ALERT", 2: "CRIT", 3: "ERROR", 4: "WARN", 5: "NOTICE", 6: "INFO", 7: "DEBUG"}
 
 
+def _compile_outlook(measured_s: float | None = None) -> tuple[bool, float]:
+    """(the numba cache of these sources is still empty, seconds the compile took last time on this machine, else
+    40); with ``measured_s``, remember it for next time."""
+    import os
+
+    cache = Path(os.environ.get("NUMBA_CACHE_DIR", ""))
+    note = cache.parent / "last_compile_seconds"
+    if measured_s is not None:
+        try:
+            note.write_text(f"{measured_s:.1f}\n")
+        except OSError:
+            pass
+        return False, measured_s
+    cold = not (cache.is_dir() and next(cache.rglob("*.nbi"), None) is not None)
+    try:
+        estimate = float(note.read_text())
+    except (OSError, ValueError):
+        estimate = 40.0
+    return cold, estimate
+
+
 def _packet_key(buf: bytes) -> bytes:
     """A packet without its sequence number, checksum and signature: equal for one message packed on two links."""
     if buf[0] == 0xFD:                  # MAVLink 2: magic len incompat compat SEQ sys comp msgid[3] payload
@@ -301,6 +322,7 @@ class SitlDaemon:
     """The vehicle process: build with a :class:`DaemonConfig`, then :meth:`run` until stopped."""
 
     def __init__(self, cfg: DaemonConfig, clock: BootClock | None = None):
+        cold, estimate = _compile_outlook()     # before the imports: some kernels compile when imported
         import numpy as np
 
         from ..control.artifact import load_cascade
@@ -310,6 +332,7 @@ class SitlDaemon:
         from .engine import ClosedLoop, EngineOptions
         from .mavlink_vehicle import MavlinkVehicle
         from .params import build_param_store
+        from ..progress import phase
         from .vehicle_logic import Autopilot
 
         self.cfg = cfg
@@ -326,7 +349,14 @@ class SitlDaemon:
         self.controller_source = source
         state = initial_state(euler=(0.0, 0.0, math.radians(cfg.home.yaw_deg)))
         # compile (or load from the cache) the closed loop before announcing "ready": one tick of a throwaway copy
-        ClosedLoop(vehicle, controllers, opts, np.random.default_rng(0), state=state).advance_ticks(1)
+        if cold:
+            self.log(f"compiling the flight code, once: ~{estimate:.0f} s (numba; later starts load it from the cache)")
+        t0 = time.perf_counter()
+        with phase("compiling the flight code", estimate, enabled=cold and not cfg.quiet):
+            ClosedLoop(vehicle, controllers, opts, np.random.default_rng(0), state=state).advance_ticks(1)
+        if cold:
+            _compile_outlook(time.perf_counter() - t0)
+            self.log(f"compiled in {time.perf_counter() - t0:.0f} s")
         self.loop = ClosedLoop(vehicle, controllers, opts, np.random.default_rng(cfg.seed), state=state)
         self.params = build_param_store(vehicle, sysid=cfg.sysid, speedup=cfg.speedup, control_hz=opts.control_hz,
                                         physics_hz=opts.physics_hz, controller_source=source,

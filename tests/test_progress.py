@@ -1,0 +1,57 @@
+"""Progress (issue 13): the Monte Carlo bar shows on a terminal (a pseudo-terminal here), and nothing but the JSON
+object is written under ``--json`` or when stderr is not a terminal."""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import pty
+import struct
+import subprocess
+import sys
+import termios
+
+import pytest
+
+from sitl_helpers import MISSIONS
+
+pytestmark = pytest.mark.slow
+
+CMD = [sys.executable, "-m", "fahex_sitl.cli", "montecarlo", str(MISSIONS / "paper_5_2_waypoints.yaml"),
+       "--draws", "3", "--no-plots"]
+
+
+def run_on_terminal(args) -> tuple[int, str, str]:
+    """Run with stderr on a pseudo-terminal; returns (status, stdout, what the terminal showed)."""
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))    # a 120-column terminal
+    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=slave, text=True)
+    os.close(slave)
+    shown = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:          # EIO: the child closed the terminal
+            break
+        if not chunk:
+            break
+        shown += chunk
+    out = p.stdout.read()
+    p.wait(300)
+    os.close(master)
+    return p.returncode, out, shown.decode(errors="replace")
+
+
+def test_monte_carlo_progress_on_a_terminal_only():
+    rc, out, shown = run_on_terminal(CMD)
+    assert rc in (0, 1), shown
+    assert "Monte Carlo paper_5_2_waypoints" in shown and "3/3" in shown and "draw" in shown, shown
+    assert "Monte Carlo" not in out.split("\n", 1)[1]          # the bar is on stderr, the report on stdout
+
+    rc, out, shown = run_on_terminal([*CMD, "--json"])
+    assert rc in (0, 1) and json.loads(out)["draws"] == 3
+    assert "Monte Carlo" not in shown and "draw/s" not in shown, shown
+
+    r = subprocess.run(CMD, capture_output=True, text=True, timeout=300)    # stderr a pipe: quiet
+    assert r.returncode in (0, 1) and r.stderr == "", r.stderr
