@@ -1,23 +1,21 @@
-"""Shared helpers of the SITL tests: spawn ``fahex-sitl run`` as a subprocess, build the protocol stack in-process,
-and small raw-pymavlink client steps. Every wait is on a condition with a generous deadline, never a bare sleep.
+"""Shared helpers of the SITL tests: spawn ``fahex-sitl run`` with the test's own link options (most tests use the
+public ``fahex_sitl`` fixture instead), warm the numba cache, and small raw-pymavlink client steps. Every wait is on a condition with a generous deadline, never a bare sleep.
 """
 
 from __future__ import annotations
 
 import math
 import os
-import shutil
-import signal
 import socket
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
+
+from fahex_sitl import testing  # noqa: E402
+from fahex_sitl.testing import free_udp_port, sitl_command  # noqa: E402,F401 - re-exported for the tests
 
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -51,13 +49,6 @@ def warm_numba_cache() -> None:
     quat_to_euler(1.0, 0.0, 0.0, 0.0)
 
 
-def free_udp_port() -> int:
-    """A UDP port nobody is bound to right now on 127.0.0.1."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def udp_port_free(port: int) -> bool:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         try:
@@ -75,79 +66,17 @@ def free_instance(lo: int = 20, hi: int = 200) -> int:
     raise RuntimeError("no free instance ports")
 
 
-def sitl_command() -> list[str]:
-    """How to start ``fahex-sitl``: the console script beside this interpreter, else ``python -m``."""
-    script = Path(sys.executable).parent / "fahex-sitl"
-    if script.exists():
-        return [str(script)]
-    found = shutil.which("fahex-sitl")
-    if found and Path(found).resolve().parent == Path(sys.executable).resolve().parent:
-        return [found]
-    return [sys.executable, "-m", "fahex_sitl.cli"]
-
-
-class Sitl:
-    """``fahex-sitl run ARGS`` as a subprocess (context manager): waits for "ready", stops with SIGTERM.
-
-    Attributes
-    ----------
-    stats : the ``--stats-json`` summary after exit (dict), if the run wrote one.
-    """
+class Sitl(testing.Sitl):
+    """``fahex-sitl run ARGS`` as a subprocess (context manager) with the test's own link options: the public
+    :class:`fahex_sitl.testing.Sitl` (waits for "ready", stops with SIGTERM, ``stats`` after exit) for tests that
+    exercise the links themselves (PX4 ports, ``--listen``, ``--out``)."""
 
     def __init__(self, *args: str, tmp: Path, speedup: float = 10.0, ready_timeout: float = 120.0):
-        self.tmp = Path(tmp)
-        self.stats_path = self.tmp / "sitl_stats.json"
-        self.stderr_path = self.tmp / "sitl_stderr.txt"
-        self.args = [*sitl_command(), "run", "--speedup", str(speedup),
-                     "--stats-json", str(self.stats_path), *args]
-        self.ready_timeout = ready_timeout
-        self.proc: subprocess.Popen | None = None
-        self.stats: dict | None = None
-        self._err = b""
-        self._ready = threading.Event()
-
-    def __enter__(self) -> "Sitl":
-        self.proc = subprocess.Popen(self.args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=ROOT)
-        threading.Thread(target=self._read_stderr, daemon=True).start()
-        if not self._ready.wait(self.ready_timeout):
-            self.__exit__(None, None, None)
-            raise RuntimeError(f"SITL not ready in {self.ready_timeout} s:\n{self.stderr}")
-        if self.proc.poll() is not None:
-            raise RuntimeError(f"SITL exited with {self.proc.returncode}:\n{self.stderr}")
-        return self
-
-    def _read_stderr(self) -> None:
-        assert self.proc is not None and self.proc.stderr is not None
-        for line in iter(self.proc.stderr.readline, b""):
-            self._err += line
-            if b"fahex-sitl: ready" in line:
-                self._ready.set()
-        self._ready.set()
+        super().__init__(speedup=speedup, sysid=1, workdir=tmp, links=list(args), ready_timeout=ready_timeout)
 
     @property
     def stderr(self) -> str:
-        return self._err.decode(errors="replace")
-
-    def stop(self, timeout: float = 20.0) -> int:
-        """SIGTERM and wait; returns the exit status (kills if it does not stop)."""
-        p = self.proc
-        if p is None:
-            return 0
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
-        if self.stats_path.exists():
-            import json
-
-            self.stats = json.loads(self.stats_path.read_text())
-        return p.returncode
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
+        return self.log
 
 
 # ---- raw pymavlink client steps ----------------------------------------------------------------------------------

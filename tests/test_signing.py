@@ -91,37 +91,36 @@ def test_setup_signing_turns_it_on(tmp_path):
             assert m is None or m.get_signed(), "an unsigned request was answered"
 
 
-def test_mavproxy_signed_flies_as_before(tmp_path):
-    # MAVProxy's 'signing setup <passphrase>' signs with SHA-256(passphrase): the same key as --signing-key
+def test_mavproxy_signed_flies_as_before(fahex_sitl, tmp_path):
+    # MAVProxy's 'signing setup <passphrase>' signs with SHA-256(passphrase): the same key as the fixture's
     from test_sitl_e2e_mavproxy import Shell, mavproxy_command
 
-    port = free_udp_port()
     state = tmp_path / "mavproxy"
     state.mkdir()
     phrase = "fahexkey"  # MAVProxy splits its command line at spaces: one word
-    with Sitl("--no-gcs", "--no-api", "--out", f"127.0.0.1:{port}", "--signing-key", phrase,
-              tmp=tmp_path) as sitl:
-        mp = Shell([*mavproxy_command(), f"--master=udpin:127.0.0.1:{port}", f"--state-basedir={state}",
-                    "--aircraft=sitl"], cwd=tmp_path)
-        try:
-            mp.expect(r"Detected vehicle 1:1", 60)       # the vehicle's (signed) heartbeats are readable
-            pos = mp.send(f"signing setup {phrase}")
-            mp.expect(r"Sent secret_key", 20, pos)
-            for _ in range(20):                          # MAVProxy's first (unsigned) parameter requests were dropped
-                pos = mp.send("param fetch MIS_TAKEOFF_ALT")
-                try:
-                    mp.expect(r"MIS_TAKEOFF_ALT = 2\.5", 3, pos)
-                    break
-                except AssertionError:
-                    continue
-            else:
-                raise AssertionError("no parameter after signing setup:\n" + mp.text[-2000:])
-            pos = mp.send("arm throttle")
-            mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 20, pos)
-            pos = mp.send("disarm")
-            mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 20, pos)
-        finally:
-            mp.close()
-        sitl.stop()
-    stats = json.loads(sitl.stats_path.read_text())
+    sitl = fahex_sitl(speedup=10, signing_key=phrase)
+    assert sitl.key == hashlib.sha256(phrase.encode()).digest()
+    mp = Shell([*mavproxy_command(), f"--master={sitl.pymavlink_url}", f"--state-basedir={state}",
+                "--aircraft=sitl"], cwd=tmp_path)
+    try:
+        mp.expect(r"Detected vehicle 1:1", 60)       # the vehicle's (signed) heartbeats are readable
+        pos = mp.send(f"signing setup {phrase}")
+        mp.expect(r"Sent secret_key", 20, pos)
+        for _ in range(20):                          # MAVProxy's first (unsigned) parameter requests were dropped
+            pos = mp.send("param fetch MIS_TAKEOFF_ALT")
+            try:
+                mp.expect(r"MIS_TAKEOFF_ALT = 2\.5", 3, pos)
+                break
+            except AssertionError:
+                continue
+        else:
+            raise AssertionError("no parameter after signing setup:\n" + mp.text[-2000:])
+        pos = mp.send("arm throttle")
+        mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 20, pos)
+        pos = mp.send("disarm")
+        mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 20, pos)
+    finally:
+        mp.close()
+    sitl.stop()
+    stats = sitl.stats
     assert stats["signing_good"] > 0 and stats["signing_rejected"] > 0  # before 'signing setup': rejected

@@ -1,4 +1,4 @@
-"""End to end with MAVProxy run non-interactively (MAVLINK.md §12): commands are piped into its shell, each sent when
+"""End to end with MAVProxy run non-interactively, on a vehicle of the ``fahex_sitl`` fixture: commands are piped into its shell, each sent when
 MAVProxy's output shows the previous step finished (no fixed delays). MAVProxy reads the parameters, sets one,
 uploads the shipped square mission with ``wp load``, arms with ``arm throttle``, starts with ``long MISSION_START``;
 the assertions read MAVProxy's own telemetry log (what MAVProxy received) and the SITL's log (what it was sent)."""
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl_helpers import MISSIONS, Sitl, free_udp_port, mavlink, warm_numba_cache
+from sitl_helpers import MISSIONS, mavlink, warm_numba_cache
 
 pytestmark = pytest.mark.slow
 
@@ -100,61 +100,59 @@ def read_tlog(path: Path) -> list:
     return out
 
 
-def test_square_mission_with_mavproxy(tmp_path):
-    port = free_udp_port()
+def test_square_mission_with_mavproxy(fahex_sitl, tmp_path):
     state = tmp_path / "mavproxy"
     state.mkdir()
-    sim_tlog = tmp_path / "sitl.tlog"
     square = MISSIONS / "square.waypoints"
-    with Sitl("--no-gcs", "--no-api", "--out", f"127.0.0.1:{port}", "--tlog", str(sim_tlog), tmp=tmp_path) as sitl:
-        mp = Shell([*mavproxy_command(), f"--master=udpin:127.0.0.1:{port}", f"--state-basedir={state}",
-                    "--aircraft=sitl"], cwd=tmp_path)
-        try:
-            mp.expect(r"Detected vehicle 1:1", 60)
-            mp.expect(r"Received \d+ parameters", 60)          # the FTP attempt is NAKed: straight to the list
-            pos = mp.send("param show MIS_TAKEOFF_ALT")
-            mp.expect(r"MIS_TAKEOFF_ALT\s+2\.5", 20, pos)
-            mp.send("param set RTL_RETURN_ALT 15")             # MAVProxy queues the set: poll until applied
-            for attempt in range(20):
-                pos = mp.send("param fetch RTL_RETURN_ALT")    # prints the value the vehicle reports
-                mp.expect(r"RTL_RETURN_ALT = [0-9.]+", 10, pos)
-                if re.search(r"RTL_RETURN_ALT = 15\.0", mp.text[pos:]):
-                    break
-            else:
-                raise AssertionError("param set RTL_RETURN_ALT 15 never applied:\n" + mp.text[-2000:])
-            pos = mp.send(f"wp load {square}")
-            mp.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 30, pos)
-            pos = mp.send("arm throttle")
-            mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 20, pos)
-            mp.expect(r"(?<!DIS)ARMED", 20, pos)
-            pos = mp.send("long MISSION_START")
-            mp.expect(r"MISSION_START: ACCEPTED", 20, pos)
-            mp.expect(r"Mode MISSION", 20, pos)
-            mp.expect(r"Mode RTL", 120, pos)                    # item 5 is RTL
-            mp.expect(r"DISARMED", 120, pos)
-            pos = mp.send("status HEARTBEAT")                  # MAVProxy's own record of the last heartbeat
-            mp.expect(r"base_mode : 29\b", 20, pos)             # 0x1D: Hold, disarmed
-            # what MAVProxy received, from its telemetry log (written by a background thread: wait for it)
-            logs = list(state.rglob("flight.tlog"))
-            assert logs, f"no MAVProxy tlog under {state}"
-            deadline = time.monotonic() + 30.0
-            while True:
-                msgs = [m for m in read_tlog(logs[0]) if m.get_srcSystem() == 1]
-                reached = sorted({m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"})
-                hbs = [m for m in msgs if m.get_type() == "HEARTBEAT"]
-                disarmed_last = bool(hbs) and not hbs[-1].base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-                if (reached == list(range(6)) and disarmed_last) or time.monotonic() > deadline:
-                    break
-                time.sleep(0.2)
-        finally:
-            mp.close()
-        assert not mp.terminated, "MAVProxy did not quit at the end of its input"   # (it exits with status 1)
-        assert sitl.stop() == 0
+    sitl = fahex_sitl(speedup=10)
+    mp = Shell([*mavproxy_command(), f"--master={sitl.pymavlink_url}", f"--state-basedir={state}",
+                "--aircraft=sitl"], cwd=tmp_path)
+    try:
+        mp.expect(r"Detected vehicle 1:1", 60)
+        mp.expect(r"Received \d+ parameters", 60)          # the FTP attempt is NAKed: straight to the list
+        pos = mp.send("param show MIS_TAKEOFF_ALT")
+        mp.expect(r"MIS_TAKEOFF_ALT\s+2\.5", 20, pos)
+        mp.send("param set RTL_RETURN_ALT 15")             # MAVProxy queues the set: poll until applied
+        for attempt in range(20):
+            pos = mp.send("param fetch RTL_RETURN_ALT")    # prints the value the vehicle reports
+            mp.expect(r"RTL_RETURN_ALT = [0-9.]+", 10, pos)
+            if re.search(r"RTL_RETURN_ALT = 15\.0", mp.text[pos:]):
+                break
+        else:
+            raise AssertionError("param set RTL_RETURN_ALT 15 never applied:\n" + mp.text[-2000:])
+        pos = mp.send(f"wp load {square}")
+        mp.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 30, pos)
+        pos = mp.send("arm throttle")
+        mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 20, pos)
+        mp.expect(r"(?<!DIS)ARMED", 20, pos)
+        pos = mp.send("long MISSION_START")
+        mp.expect(r"MISSION_START: ACCEPTED", 20, pos)
+        mp.expect(r"Mode MISSION", 20, pos)
+        mp.expect(r"Mode RTL", 120, pos)                    # item 5 is RTL
+        mp.expect(r"DISARMED", 120, pos)
+        pos = mp.send("status HEARTBEAT")                  # MAVProxy's own record of the last heartbeat
+        mp.expect(r"base_mode : 29\b", 20, pos)             # 0x1D: Hold, disarmed
+        # what MAVProxy received, from its telemetry log (written by a background thread: wait for it)
+        logs = list(state.rglob("flight.tlog"))
+        assert logs, f"no MAVProxy tlog under {state}"
+        deadline = time.monotonic() + 30.0
+        while True:
+            msgs = [m for m in read_tlog(logs[0]) if m.get_srcSystem() == 1]
+            reached = sorted({m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"})
+            hbs = [m for m in msgs if m.get_type() == "HEARTBEAT"]
+            disarmed_last = bool(hbs) and not hbs[-1].base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+            if (reached == list(range(6)) and disarmed_last) or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
+    finally:
+        mp.close()
+    assert not mp.terminated, "MAVProxy did not quit at the end of its input"   # (it exits with status 1)
+    assert sitl.stop() == 0
     assert sitl.stats.get("handler_errors", 0) == 0
     assert reached == list(range(6))
     assert any(h.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED for h in hbs) and disarmed_last
     # what the SITL was sent by MAVProxy: the upload, the arm, the start
-    sent = [m for m in read_tlog(sim_tlog) if m.get_srcSystem() == 255]
+    sent = [m for m in read_tlog(sitl.tlog_path) if m.get_srcSystem() == 255]
     kinds = {m.get_type() for m in sent}
     assert {"MISSION_COUNT", "MISSION_ITEM_INT", "COMMAND_LONG", "PARAM_SET", "HEARTBEAT"} <= kinds
     cmds = {m.command for m in sent if m.get_type() == "COMMAND_LONG"}

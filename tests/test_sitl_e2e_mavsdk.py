@@ -1,6 +1,6 @@
-"""End to end with MAVSDK-Python 4.x (the ctypes binding over libcmavsdk, ``from mavsdk.asyncio import …``) on the
-SITL's API link (PX4 convention: the vehicle sends to 14540+N, MAVSDK listens there with ``udpin://0.0.0.0:PORT``):
-read parameters, upload a mission with the Mission plugin, arm, start, wait for ``is_mission_finished``, return to
+"""End to end with MAVSDK-Python 4.x (the ctypes binding over libcmavsdk, ``from mavsdk.asyncio import …``) on a
+vehicle of the ``fahex_sitl`` fixture (its ``mavsdk_url``: the vehicle sends to a free port, MAVSDK listens there
+with ``udpin://``, as on PX4's API link 14540+N): read parameters, upload a mission with the Mission plugin, arm, start, wait for ``is_mission_finished``, return to
 launch and wait for the disarm."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import asyncio
 import pytest
 
 from fahex_sitl.mission.files import load_mission
-from sitl_helpers import MISSIONS, Sitl, free_instance, mavlink, warm_numba_cache
+from sitl_helpers import MISSIONS, mavlink, warm_numba_cache
 
 pytestmark = pytest.mark.slow
 
@@ -23,7 +23,7 @@ def _warm():
     warm_numba_cache()
 
 
-async def _fly(port: int) -> dict:
+async def _fly(url: str) -> dict:
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.mission import MissionAsync
@@ -36,7 +36,7 @@ async def _fly(port: int) -> dict:
     result: dict = {}
     cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(cfg) as sdk:
-        await sdk.add_any_connection(f"udpin://0.0.0.0:{port}")
+        await sdk.add_any_connection(url)
         system = await sdk.first_autopilot(timeout_s=30.0)
         assert system is not None, "MAVSDK found no autopilot"
         param, action = ParamAsync(system), ActionAsync(system)
@@ -90,12 +90,10 @@ async def _fly(port: int) -> dict:
     return result
 
 
-def test_mission_with_mavsdk(tmp_path):
-    n = free_instance()
-    tlog = tmp_path / "sitl.tlog"
-    with Sitl("--instance", str(n), "--no-gcs", "--tlog", str(tlog), tmp=tmp_path) as sitl:
-        res = asyncio.run(asyncio.wait_for(_fly(14540 + n), 240.0))
-        assert sitl.stop() == 0
+def test_mission_with_mavsdk(fahex_sitl):
+    sitl = fahex_sitl(speedup=10)
+    res = asyncio.run(asyncio.wait_for(_fly(sitl.mavsdk_url), 240.0))
+    assert sitl.stop() == 0
     assert res["takeoff_alt"] == pytest.approx(2.5) and res["autostart"] == 6001 and res["n_params"] >= 60
     assert res["rtl_alt"] == pytest.approx(12.0)
     assert res["downloaded"] == res["n_items"] == 4
@@ -107,11 +105,11 @@ def test_mission_with_mavsdk(tmp_path):
     # every uploaded item (MAVSDK adds a DO_CHANGE_SPEED after each waypoint) was reported reached
     from pymavlink import mavutil
 
-    log = mavutil.mavlink_connection(str(tlog))
+    log = mavutil.mavlink_connection(str(sitl.tlog_path))
     uploaded, reached, texts = set(), [], []
     while (m := log.recv_match()) is not None:
         kind = m.get_type()
-        if kind == "MISSION_ITEM_INT" and m.get_srcSystem() != n + 1:
+        if kind == "MISSION_ITEM_INT" and m.get_srcSystem() != sitl.sysid:
             uploaded.add(m.seq)
         elif kind == "MISSION_ITEM_REACHED":
             reached.append(m.seq)

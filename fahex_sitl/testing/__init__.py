@@ -95,6 +95,8 @@ class Sitl:
     sysid : MAVLink system id (default: 1, 2, 3, ... in the order vehicles are made in this process).
     workdir : where the tlog, the daemon log and the stats go (default: a new temporary directory).
     extra_args : more ``fahex-sitl run`` options, e.g. ``("--seed", "3")``.
+    links : ``fahex-sitl run`` link options to use instead of the two ``--out`` links, e.g. ``["--listen", "5760"]``
+        or ``[]`` for PX4's default ports; ``pymavlink_url`` and ``mavsdk_url`` (and ``connect()``) are then None.
     ready_timeout : seconds to wait for "ready" (the first start compiles the flight code).
 
     Attributes
@@ -110,7 +112,8 @@ class Sitl:
     def __init__(self, speedup: float = 1.0, mission: Any = None, params: Mapping[str, float] | None = None,
                  vehicle: str | os.PathLike | None = None, signing_key: bytes | str | None = None,
                  home: Any = None, *, sysid: int | None = None, workdir: str | os.PathLike | None = None,
-                 extra_args: tuple[str, ...] | list[str] = (), ready_timeout: float = 300.0):
+                 extra_args: tuple[str, ...] | list[str] = (), links: list[str] | tuple[str, ...] | None = None,
+                 ready_timeout: float = 300.0):
         self.sysid = int(sysid) if sysid is not None else (next(_SYSIDS) - 1) % 254 + 1
         if not 1 <= self.sysid <= 254:
             raise ValueError(f"sysid must be 1..254, got {self.sysid}")
@@ -131,16 +134,20 @@ class Sitl:
         self._log_lock = threading.Lock()
         self._log = b""
 
-        self.pymavlink_port = free_udp_port()
-        self.mavsdk_port = free_udp_port()
-        while self.mavsdk_port == self.pymavlink_port:
-            self.mavsdk_port = free_udp_port()
-        self.pymavlink_url = f"udpin:127.0.0.1:{self.pymavlink_port}"
-        self.mavsdk_url = f"udpin://127.0.0.1:{self.mavsdk_port}"
-
-        args = ["run", "--instance", str(self.sysid - 1), "--no-gcs", "--no-api",
-                "--out", f"127.0.0.1:{self.pymavlink_port}", "--out", f"127.0.0.1:{self.mavsdk_port}",
-                "--speedup", f"{self.speedup:g}", "--tlog", str(self.tlog_path), "--stats-json", str(self.stats_path)]
+        self.pymavlink_url: str | None = None
+        self.mavsdk_url: str | None = None
+        if links is None:
+            pymavlink_port = free_udp_port()
+            mavsdk_port = free_udp_port()
+            while mavsdk_port == pymavlink_port:
+                mavsdk_port = free_udp_port()
+            self.pymavlink_url = f"udpin:127.0.0.1:{pymavlink_port}"
+            self.mavsdk_url = f"udpin://127.0.0.1:{mavsdk_port}"
+            links = ["--no-gcs", "--no-api", "--out", f"127.0.0.1:{pymavlink_port}", "--out",
+                     f"127.0.0.1:{mavsdk_port}"]
+        # the caller's options come last, so that they win (argparse keeps the last value of an option)
+        args = ["run", "--instance", str(self.sysid - 1), "--speedup", f"{self.speedup:g}",
+                "--tlog", str(self.tlog_path), "--stats-json", str(self.stats_path), *map(str, links)]
         if mission is not None:
             args += ["--mission", str(self._mission_file(mission))]
         for name, value in (params or {}).items():
@@ -162,6 +169,9 @@ class Sitl:
             key_file.write_text(self.key.hex())
             args += ["--signing-key-file", str(key_file)]
         self.args = [*sitl_command(), *args, *map(str, extra_args)]
+        for i, a in enumerate(self.args[:-1]):
+            if a == "--tlog":
+                self.tlog_path = Path(self.args[i + 1])
 
     def _mission_file(self, mission: Any) -> Path:
         if isinstance(mission, (str, os.PathLike)):
@@ -240,6 +250,8 @@ class Sitl:
         (signing set up if the vehicle signs)."""
         from pymavlink import mavutil
 
+        if self.pymavlink_url is None:
+            raise SitlError("connect(): this vehicle was started with its own links (no pymavlink_url)")
         conn = mavutil.mavlink_connection(self.pymavlink_url, source_system=source_system,
                                           source_component=source_component)
         if self.key is not None:
