@@ -254,6 +254,20 @@ def cmd_design(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Units of the printed scenario metrics.
+METRIC_UNITS = {"rms_pos_error": "m", "max_pos_error": "m", "max_tilt_deg": "deg", "saturated_time": "s",
+                "max_recovery_time": "s", "waypoints_reached": ""}
+
+
+def describe_disturbance(d) -> str:
+    """``force y +0.80 N for 3.0 s``: one scenario disturbance in words."""
+    if d.kind == "payload_kick":
+        return f"payload kick {d.axis} {d.value:+.2f} rad/s"
+    unit = "N" if d.kind == "force" else "N m"
+    length = f"for {d.duration:g} s" if d.duration is not None else "from then on"
+    return f"{d.kind} {d.axis} {d.value:+.2f} {unit} {length}"
+
+
 def cmd_scenario(args: argparse.Namespace) -> int:
     """Issue 4: run a scenario file in closed loop with the nonlinear model and print its metrics."""
     from .scenarios.runner import run_file
@@ -276,14 +290,14 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     m = res.metrics
     lines = [f"{scn.name}: {res.status.value}, {'PASS' if res.passed else 'FAIL'} "
              f"({m['t_end']:.1f} s simulated in {res.wall_seconds:.2f} s)"]
-    for k in ("rms_pos_error", "max_pos_error", "max_tilt_deg", "saturated_time", "max_recovery_time",
-              "waypoints_reached"):
+    for k, unit in METRIC_UNITS.items():
         if k in m:
             val = m[k]
-            lines.append(f"  {k:20s} {val:.4f}" if isinstance(val, float) else f"  {k:20s} {val}")
+            lines.append(f"  {k:20s} {val:.4f} {unit}" if isinstance(val, float) else f"  {k:20s} {val}")
     for d in m.get("disturbances", []):
         rt = "not recovered" if d["recovery_time"] is None else f"recovered in {d['recovery_time']:.2f} s"
-        lines.append(f"  disturbance at {d['t']:6.1f} s: peak error {d['peak_error']:.3f} m, {rt}")
+        what = "; ".join(describe_disturbance(x) for x in scn.disturbances if x.t_start == d["t"]) or "disturbance"
+        lines.append(f"  at {d['t']:6.1f} s, {what}: peak error {d['peak_error']:.3f} m, {rt}")
     lines += [f"  failure: {f}" for f in res.failures]
     lines += [f"  output: {f}" for f in figs]
     _emit(args, data, "\n".join(lines))
@@ -306,8 +320,9 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     lines = [f"{mc.name}: {data['draws']} draws (±{100 * args.spread:.0f} % on m, I_xx, I_yy, I_zz, 6 motor tau): "
              f"{data['stable']} stable, {data['passed']} passed, {data['seconds']:.1f} s"]
     for k, st in data["metrics"].items():
+        unit = METRIC_UNITS.get(k, "")
         lines.append(f"  {k:18s} min {st['min']:.4f}  median {st['median']:.4f}  p95 {st['p95']:.4f}  "
-                     f"max {st['max']:.4f}")
+                     f"max {st['max']:.4f} {unit}")
     lines += [f"  figure: {f}" for f in figs]
     _emit(args, data, "\n".join(lines))
     return 0 if data["stable"] == data["draws"] else 1

@@ -3,6 +3,9 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
 
 def run_cli(*args, timeout=300):
@@ -31,3 +34,16 @@ def test_openloop_json_and_figures(tmp_path):
 def test_bench_prints_rk4_figure():
     data = json.loads(run_cli("bench", "--quick", "--json", "--no-sitl"))
     assert data["rk4_us_per_step"] > 0
+
+
+def test_scenario_metrics_have_units_and_named_disturbances():
+    r = subprocess.run([sys.executable, "-m", "fahex_sitl.cli", "scenario",
+                        str(MISSIONS / "paper_5_1_hover_payload.yaml")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    lines = {ln.split()[0]: ln for ln in r.stdout.splitlines()[1:7]}
+    assert lines["max_pos_error"].endswith(" m") and lines["max_tilt_deg"].endswith(" deg")
+    assert lines["saturated_time"].endswith(" s")
+    assert "at   15.0 s, force x -1.80 N for 4 s: peak error" in r.stdout
+    assert "at   11.0 s, payload kick x +4.00 rad/s: peak error" in r.stdout
+    assert "at   57.0 s, force y -1.50 N from then on: peak error" in r.stdout

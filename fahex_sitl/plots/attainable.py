@@ -51,10 +51,11 @@ def plot_attainable_sets(vehicle: VehicleConfig, out_dir: str | Path) -> list[Pa
     ax.invert_zaxis()
     ax2 = fig.add_subplot(1, 2, 2)
     closed = np.vstack([poly, poly[:1]])
-    ax2.fill(closed[:, 0], closed[:, 1], color="tab:blue", alpha=0.3)
+    ax2.fill(closed[:, 0], closed[:, 1], color="tab:blue", alpha=0.3, label="attainable (vertices: |F| there)")
     ax2.plot(closed[:, 0], closed[:, 1], "k-", lw=1)
-    r_in = min(np.abs(np.cross(closed[1:] - closed[:-1], -closed[:-1])) / np.linalg.norm(closed[1:] - closed[:-1],
-                                                                                        axis=1))
+    seg = closed[1:] - closed[:-1]
+    cross = seg[:, 0] * -closed[:-1, 1] - seg[:, 1] * -closed[:-1, 0]     # 2-D cross product: distance to origin
+    r_in = float(np.min(np.abs(cross) / np.linalg.norm(seg, axis=1)))
     th = np.linspace(0, 2 * np.pi, 200)
     ax2.plot(r_in * np.cos(th), r_in * np.sin(th), "r--", lw=1, label=f"any direction: {r_in:.2f} N")
     for v in poly:
@@ -68,7 +69,7 @@ def plot_attainable_sets(vehicle: VehicleConfig, out_dir: str | Path) -> list[Pa
     ax2.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     p = out / "attainable_force_set.png"
-    fig.savefig(p, dpi=120)
+    fig.savefig(p, dpi=120, bbox_inches="tight", pad_inches=0.15)   # the 3-D panel fools tight_layout
     plt.close(fig)
     paths.append(p)
 
@@ -79,7 +80,7 @@ def plot_attainable_sets(vehicle: VehicleConfig, out_dir: str | Path) -> list[Pa
                    f"Attainable moment set at hover force (β = {beta:g}°)")
     fig.tight_layout()
     p = out / "attainable_moment_set.png"
-    fig.savefig(p, dpi=120)
+    fig.savefig(p, dpi=120, bbox_inches="tight", pad_inches=0.15)
     plt.close(fig)
     paths.append(p)
     return paths

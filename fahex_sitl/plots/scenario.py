@@ -61,32 +61,44 @@ def plot_scenario(result, scn, out_dir: str | Path) -> list[Path]:
                   out / f"{scn.name}_attitude.png"),
     ]
 
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    axes[0].plot(t, loop.logged("rotor_speed"), lw=0.8)
-    axes[0].axhline(loop.vehicle.rotors.omega_max, color="k", ls=":")
+    fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+    speeds = loop.logged("rotor_speed")
+    for i in range(speeds.shape[1]):
+        axes[0].plot(t, speeds[:, i], lw=0.8, label=f"rotor {i + 1}")
+    axes[0].axhline(loop.vehicle.rotors.omega_max, color="k", ls=":", label="ω_max")
     axes[0].set_ylabel("rotor speed (rad/s)")
-    w = loop.logged("wrench")
-    axes[1].plot(t, w[:, 0], label="F_x")
-    axes[1].plot(t, w[:, 1], label="F_y")
-    axes[1].plot(t, loop.logged("dist_force")[:, 0], "k:", label="dist x")
-    axes[1].plot(t, loop.logged("dist_force")[:, 1], "k--", label="dist y")
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    w, dist = loop.logged("wrench"), loop.logged("dist_force")
+    axes[1].plot(t, w[:, 0], label="achieved F_x (body)")
+    axes[1].plot(t, w[:, 1], label="achieved F_y (body)")
+    axes[1].plot(t, dist[:, 0], "k:", label="disturbance, north")
+    axes[1].plot(t, dist[:, 1], "k--", label="disturbance, east")
     axes[1].set_ylabel("lateral force (N)")
-    axes[1].legend(fontsize=7, ncol=4)
+    axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     if loop.p[P_PAY_ON]:
-        axes[2].plot(t, loop.logged("tension")[:, 0], label="cable tension (N)")
+        axes[2].plot(t, loop.logged("tension")[:, 0], color="tab:blue")
+        axes[2].set_ylabel("cable tension (N)", color="tab:blue")
         q = loop.logged("cable_q")
-        axes[2].plot(t, np.degrees(np.arccos(np.clip(q[:, 2], -1, 1))), label="cable angle (deg)")
-        axes[2].legend(fontsize=8)
+        right = axes[2].twinx()
+        right.plot(t, np.degrees(np.arccos(np.clip(q[:, 2], -1, 1))), color="tab:orange", lw=0.8)
+        right.set_ylabel("cable angle from vertical (deg)", color="tab:orange")
+        axes[2].tick_params(axis="y", colors="tab:blue")
+        right.tick_params(axis="y", colors="tab:orange")
+        what = "rotor speeds, lateral force against the disturbance, cable"
     else:
-        axes[2].plot(t, loop.logged("n_sat")[:, 0], label="rotors at a bound")
-        axes[2].legend(fontsize=8)
+        n_sat = loop.logged("n_sat")[:, 0]
+        axes[2].plot(t, n_sat, color="tab:red", drawstyle="steps-post")
+        axes[2].set_ylabel("rotors at a bound (count)")
+        axes[2].yaxis.get_major_locator().set_params(integer=True)
+        what = "rotor speeds, lateral force against the disturbance, saturation"
     for ax in axes:
         _mark(ax, scn, t[-1])
         ax.grid(True, alpha=0.3)
+    axes[0].set_title(f"{scn.name}: actuators — {what}\n(disturbances shaded, payload kicks dashed)", fontsize=10)
     axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
     p = out / f"{scn.name}_actuators.png"
-    fig.savefig(p, dpi=110)
+    fig.savefig(p, dpi=110, bbox_inches="tight")        # legends sit right of the panels
     plt.close(fig)
     paths.append(p)
     return paths

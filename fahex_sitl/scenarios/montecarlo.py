@@ -18,6 +18,10 @@ from .spec import load_scenario
 __all__ = ["MonteCarloResult", "draw_perturbations", "monte_carlo", "plot_monte_carlo"]
 
 METRICS = ("rms_pos_error", "max_pos_error", "max_tilt_deg", "saturated_time", "max_recovery_time")
+#: What each metric is, with its unit (figure axes and printed summaries).
+METRIC_LABELS = {"rms_pos_error": ("RMS position error", "m"), "max_pos_error": ("max position error", "m"),
+                 "max_tilt_deg": ("max tilt", "deg"), "saturated_time": ("time with a rotor at a bound", "s"),
+                 "max_recovery_time": ("longest recovery after a disturbance", "s")}
 
 
 def draw_perturbations(n: int, spread: float, seed: int) -> list[Perturbation]:
@@ -111,19 +115,26 @@ def plot_monte_carlo(mc: MonteCarloResult, out_dir: str | Path) -> Path:
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    from matplotlib.ticker import MaxNLocator
+
     fig, axes = plt.subplots(2, 3, figsize=(13, 7))
     for ax, k in zip(axes.ravel(), METRICS):
         vals = np.array([r[k] for r in mc.runs if r[k] is not None], dtype=float)
-        ax.hist(vals, bins=30, color="tab:blue", alpha=0.8)
-        ax.set_title(k, fontsize=9)
+        ax.hist(vals, bins=min(30, max(5, len(vals) // 3)), color="tab:blue", alpha=0.8)
+        what, unit = METRIC_LABELS[k]
+        ax.set_title(what, fontsize=9)
+        ax.set_xlabel(f"{k} ({unit})")
+        ax.set_ylabel("count (draws)")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(True, alpha=0.3)
     ax = axes.ravel()[-1]
     f = np.array([r["factors"] for r in mc.runs])
     e = np.array([r["max_pos_error"] or 0.0 for r in mc.runs])
     sc = ax.scatter(f[:, 0], f[:, 3], c=e, cmap="viridis", s=12)
     fig.colorbar(sc, ax=ax, label="max position error (m)")
-    ax.set_xlabel("mass factor")
-    ax.set_ylabel("I_zz factor")
+    ax.set_xlabel("mass factor m / m_nominal")
+    ax.set_ylabel("yaw inertia factor I_zz / I_zz,nominal")
+    ax.set_title("each draw, coloured by its max position error", fontsize=9)
     s = mc.summary()
     fig.suptitle(f"Monte Carlo {mc.name}: {s['draws']} draws, ±{100 * mc.spread:.0f} % on m, I, motor τ — "
                  f"{s['stable']} stable, {s['passed']} passed", fontsize=11)
