@@ -3,8 +3,10 @@
 One process = one vehicle: the closed loop (physics 1 kHz, cascade 500 Hz), the :class:`~.vehicle_logic.Autopilot`
 and the :class:`~.mavlink_vehicle.MavlinkVehicle` protocol state machine, served on UDP links.
 
-Links (PX4 SITL conventions, ``px4-rc.mavlink``; instance N shifts every port by N and uses sysid N + 1)
-    - **GCS link**: local port 18570+N, sends to 127.0.0.1:14550 (QGroundControl, MAVProxy, pymavlink ``udpin``).
+Links (PX4 SITL conventions, ``px4-rc.mavlink``; instance N shifts the local ports and the API remote by N and uses
+sysid N + 1)
+    - **GCS link**: local port 18570+N, sends to 127.0.0.1:14550 for every N, as PX4 (QGroundControl, MAVProxy,
+      pymavlink ``udpin``).
     - **API link**: local port 14580+N, sends to 127.0.0.1:14540+N (MAVSDK, MAVROS).
     - ``--listen [HOST:]PORT``: server mode: bind PORT and answer whoever talks (clients use ``udpout:``/``udpout://``).
     - ``--out HOST:PORT``: an extra link from an ephemeral local port to HOST:PORT.
@@ -29,6 +31,10 @@ Logs
     is recorded once, as packed for the first of them.
     ``--tlog-per-link``: one file per link instead (``PATH`` with the link's name before the suffix,
     ``sitl.gcs.tlog``), each with everything that link sent and received.
+Console
+    Every broadcast STATUSTEXT (arming, modes, takeoff, landing, failsafes, failures, refusals) and every
+    MISSION_ITEM_REACHED is printed on stderr with the simulated time, as PX4's console does; ``--quiet`` silences
+    these lines with the start-up and summary ones. On a cold numba cache, "compiling the flight code, once: ~N s".
 Stopping
     SIGINT/SIGTERM, ``--duration S`` (wall seconds) or ``--sim-duration S`` (simulated seconds) end the loop
     cleanly: logs closed, a summary line on stderr (``--stats-json PATH`` writes it as JSON). A numerically
