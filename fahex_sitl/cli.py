@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .config import ConfigError
 
-__all__ = ["main", "OneLineParser", "positive_float", "positive_int", "seed_int", "spread_fraction", "version"]
+__all__ = ["main", "OneLineParser", "finite_float", "positive_float", "positive_int", "seed_int", "spread_fraction", "version"]
 
 DESCRIPTION = ("fahex-sitl: MAVLink SITL autopilot of a fully actuated hexacopter, and the tools of its "
                "H-infinity design (paper figures, scenarios, Monte Carlo, mu-analysis).")
@@ -61,6 +61,19 @@ def seed_int(text: str) -> int:
     if n < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {n}")
     return n
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite number."""
+    import math
+
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+    return x
 
 
 def positive_float(text: str) -> float:
@@ -274,6 +287,10 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     from .scenarios.spec import load_scenario
 
     scn = load_scenario(args.file)
+    for out in [args.rrd] if args.rrd else []:      # fail now, not after the flight
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out, "ab"):
+            pass
     res = run_file(args.file)
     figs = []
     if args.plots:
@@ -329,7 +346,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Speed figures (DESIGN.md §6); ``--soak``: memory growth and clock drift over hours of flight."""
+    """Speed figures (the README's speed table); ``--soak``: memory growth and clock drift over hours of flight."""
     if args.soak is not None:
         from .soak import run_soak
 
@@ -373,7 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("openloop", help="Sect. 4.1: linear vs nonlinear open-loop step (Figs. 5-6)")
     common(p)
     p.add_argument("--duration", type=positive_float, default=3.0, help="seconds (default 3)")
-    p.add_argument("--wrench", type=float, nargs=6, metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"),
+    p.add_argument("--wrench", type=finite_float, nargs=6, metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"),
                    help="total body wrench, N and N m (default: the paper's)")
     p.set_defaults(func=cmd_openloop)
 

@@ -21,7 +21,7 @@ disturbances:
 recovery_band: 0.15
 metrics_after: 0.0
 # thresholds from what we measured (nominal: 0.55 m peak error, 0.061 m RMS, tilt 20.6 deg, recovery 2.4 s; over 200
-# Monte Carlo draws at +-20 %: at most 0.56 m, 0.063 m, 24 deg, 3.5 s), with margin
+# Monte Carlo draws at +-20 %, seed 0: at most 0.66 m, 0.074 m, 23.6 deg, 2.7 s), with margin
 pass:
   end: [completed]
   max_pos_error: 0.8

@@ -213,7 +213,12 @@ class UdpLink:
         self.local = self.sock.getsockname()
         self.remote = None
         if cfg.remote is not None:
-            self.remote = (socket.gethostbyname(cfg.remote[0]), cfg.remote[1])
+            try:
+                self.remote = (socket.gethostbyname(cfg.remote[0]), cfg.remote[1])
+            except OSError as err:
+                self.sock.close()
+                raise ConfigError(f"link {cfg.name}", "remote", f"cannot resolve host {cfg.remote[0]!r}: "
+                                                                f"{err.strerror or err}") from None
         self.peers: dict[tuple[str, int], float] = {}
         from pymavlink.dialects.v20 import common as mavlink
 
@@ -354,16 +359,6 @@ class SitlDaemon:
         controllers = load_cascade(cfg.controllers, vehicle_hash=vehicle.hash(), dt=dt)
         self.controller_source = source
         state = initial_state(euler=(0.0, 0.0, math.radians(cfg.home.yaw_deg)))
-        # compile (or load from the cache) the closed loop before announcing "ready": one tick of a throwaway copy
-        if cold:
-            self.log(f"compiling the flight code, once: ~{estimate:.0f} s (numba; later starts load it from the cache)")
-        t0 = time.perf_counter()
-        with phase("compiling the flight code", estimate, enabled=cold and not cfg.quiet):
-            ClosedLoop(vehicle, controllers, opts, np.random.default_rng(0), state=state).advance_ticks(1)
-        if cold:
-            _compile_outlook(time.perf_counter() - t0)
-            self.log(f"compiled in {time.perf_counter() - t0:.0f} s")
-        self.loop = ClosedLoop(vehicle, controllers, opts, np.random.default_rng(cfg.seed), state=state)
         self.params = build_param_store(vehicle, sysid=cfg.sysid, speedup=cfg.speedup, control_hz=opts.control_hz,
                                         physics_hz=opts.physics_hz, controller_source=source,
                                         max_accel=opts.max_accel, max_tilt_deg=opts.max_tilt_deg,
@@ -374,15 +369,7 @@ class SitlDaemon:
             res = self.params.set(name, value)
             if not res.ok:
                 raise ConfigError("--param", name, res.reason)
-        self.frame = LocalFrame(GeoPoint(cfg.home.lat_deg, cfg.home.lon_deg, cfg.home.alt_m))
-        self.autopilot = Autopilot(self.loop, self.params, self.frame)
-        self.links = [UdpLink(i, lc, cfg.sysid) for i, lc in enumerate(cfg.links)]
-        if cfg.signing is not None:
-            for ln in self.links:
-                ln.set_signing(cfg.signing)
-        self.mav = MavlinkVehicle(self.autopilot, self.params, self.clock, sysid=cfg.sysid,
-                                  n_links=len(self.links))
-        self.mav.on_dropped = self._console   # events during an injected MAVLink signal loss still reach the console
+        plan = None                     # every mistake in the input is found before the (long) first compile
         if cfg.mission is not None:
             try:
                 plan = load_mission(cfg.mission)
@@ -390,6 +377,26 @@ class SitlDaemon:
                 raise ConfigError(err.source, err.where, err.detail) from None
             except OSError as err:
                 raise ConfigError(str(cfg.mission), "", f"cannot read the mission ({err.strerror or err})") from None
+        self.links = [UdpLink(i, lc, cfg.sysid) for i, lc in enumerate(cfg.links)]
+        # compile (or load from the cache) the closed loop before announcing "ready": one tick of a throwaway copy
+        if cold:
+            self.log(f"compiling the flight code, once: ~{estimate:.0f} s (numba; later starts load it from the cache)")
+        t0 = time.perf_counter()
+        with phase("compiling the flight code", estimate, enabled=cold and not cfg.quiet):
+            ClosedLoop(vehicle, controllers, opts, np.random.default_rng(0), state=state).advance_ticks(1)
+        if cold:
+            _compile_outlook(time.perf_counter() - t0)
+            self.log(f"compiled in {time.perf_counter() - t0:.0f} s")
+        self.loop = ClosedLoop(vehicle, controllers, opts, np.random.default_rng(cfg.seed), state=state)
+        self.frame = LocalFrame(GeoPoint(cfg.home.lat_deg, cfg.home.lon_deg, cfg.home.alt_m))
+        self.autopilot = Autopilot(self.loop, self.params, self.frame)
+        if cfg.signing is not None:
+            for ln in self.links:
+                ln.set_signing(cfg.signing)
+        self.mav = MavlinkVehicle(self.autopilot, self.params, self.clock, sysid=cfg.sysid,
+                                  n_links=len(self.links))
+        self.mav.on_dropped = self._console   # events during an injected MAVLink signal loss still reach the console
+        if plan is not None:
             ok, reason = self.mav.preload(plan)
             if not ok:
                 raise ConfigError(str(cfg.mission), "", reason)
@@ -706,6 +713,13 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
         raise ConfigError("command line", "", str(err)) from None
     if not links:
         raise ConfigError("command line", "", "no link left (--no-gcs and --no-api without --listen/--out)")
+    for lc in links:                     # before the compile, not after it
+        if lc.remote is not None:
+            try:
+                socket.gethostbyname(lc.remote[0])
+            except OSError as err:
+                raise ConfigError(f"link {lc.name}", "remote", f"cannot resolve host {lc.remote[0]!r}: "
+                                                               f"{err.strerror or err}") from None
     params = []
     for spec in args.param:
         name, eq, value = spec.partition("=")
