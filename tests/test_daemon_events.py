@@ -6,6 +6,8 @@ from __future__ import annotations
 import re
 import signal
 import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
@@ -60,6 +62,12 @@ def test_console_shows_flight_events_and_tlog_has_each_packet_once(fahex_sitl):
     assert len(boots) > 50 and all(b > a for a, b in zip(boots, boots[1:]))   # no copy from the other link
     got = [m for m in recs if m.get_srcSystem() == 255]
     assert sum(m.get_type() == "COMMAND_LONG" for m in got) == 2               # ARM and MISSION_START, once each
+
+    # and as a user reads it: pymavlink's mavlogdump.py
+    dump = subprocess.run([sys.executable, str(Path(sys.executable).parent / "mavlogdump.py"), "--types",
+                           "MISSION_ITEM_REACHED", str(v.tlog_path)], capture_output=True, text=True, timeout=60)
+    assert [ln.split("{seq : ")[1].rstrip("}") for ln in dump.stdout.splitlines()
+            if "MISSION_ITEM_REACHED" in ln] == [str(i) for i in range(6)], dump.stdout + dump.stderr
 
 
 def test_tlog_per_link_has_every_packet_of_its_link_once(fahex_sitl):

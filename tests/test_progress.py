@@ -55,3 +55,18 @@ def test_monte_carlo_progress_on_a_terminal_only():
 
     r = subprocess.run(CMD, capture_output=True, text=True, timeout=300)    # stderr a pipe: quiet
     assert r.returncode in (0, 1) and r.stderr == "", r.stderr
+
+
+def test_run_knows_when_it_will_compile(tmp_path, monkeypatch):
+    """``fahex-sitl run`` announces "compiling the flight code, once: ~N s" only on an empty numba cache, with the
+    last measured compile time as N."""
+    from fahex_sitl.sitl.daemon import _compile_outlook
+
+    cache = tmp_path / "numba" / "0123"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
+    assert _compile_outlook() == (True, 40.0)                       # nothing cached, never measured
+    _compile_outlook(27.3)
+    assert _compile_outlook() == (True, 27.3)
+    (cache / "sitl_x").mkdir(parents=True)
+    (cache / "sitl_x" / "engine.run_ticks-60.py311.nbi").write_bytes(b"")
+    assert _compile_outlook()[0] is False                           # cached: no announcement

@@ -84,10 +84,13 @@ def _compile_outlook(measured_s: float | None = None) -> tuple[bool, float]:
     40); with ``measured_s``, remember it for next time."""
     import os
 
-    cache = Path(os.environ.get("NUMBA_CACHE_DIR", ""))
+    if not os.environ.get("NUMBA_CACHE_DIR"):      # numba's default cache (fahex_sitl always sets one): unknown
+        return False, measured_s or 40.0
+    cache = Path(os.environ["NUMBA_CACHE_DIR"])
     note = cache.parent / "last_compile_seconds"
     if measured_s is not None:
         try:
+            note.parent.mkdir(parents=True, exist_ok=True)
             note.write_text(f"{measured_s:.1f}\n")
         except OSError:
             pass
