@@ -3,8 +3,10 @@
 One process = one vehicle: the closed loop (physics 1 kHz, cascade 500 Hz), the :class:`~.vehicle_logic.Autopilot`
 and the :class:`~.mavlink_vehicle.MavlinkVehicle` protocol state machine, served on UDP links.
 
-Links (PX4 SITL conventions, ``px4-rc.mavlink``; instance N shifts every port by N and uses sysid N + 1)
-    - **GCS link**: local port 18570+N, sends to 127.0.0.1:14550 (QGroundControl, MAVProxy, pymavlink ``udpin``).
+Links (PX4 SITL conventions, ``px4-rc.mavlink``; instance N shifts the local ports and the API remote by N and uses
+sysid N + 1)
+    - **GCS link**: local port 18570+N, sends to 127.0.0.1:14550 for every N, as PX4 (QGroundControl, MAVProxy,
+      pymavlink ``udpin``).
     - **API link**: local port 14580+N, sends to 127.0.0.1:14540+N (MAVSDK, MAVROS).
     - ``--listen [HOST:]PORT``: server mode: bind PORT and answer whoever talks (clients use ``udpout:``/``udpout://``).
     - ``--out HOST:PORT``: an extra link from an ephemeral local port to HOST:PORT.
@@ -24,7 +26,15 @@ Robustness
 Logs
     ``--tlog PATH``: every packet sent and received, MAVProxy's format (8-byte big-endian µs Unix time, then the raw
     packet), flushed after every loop iteration so that a killed process leaves a readable file (pymavlink
-    ``mavutil.mavlink_connection(PATH)``, ``mavlogdump.py``).
+    ``mavutil.mavlink_connection(PATH)``, ``mavlogdump.py``). One record per packet per direction, as MAVProxy
+    writes it: the same message sent on several links at once (a broadcast, or the same telemetry due on each link)
+    is recorded once, as packed for the first of them.
+    ``--tlog-per-link``: one file per link instead (``PATH`` with the link's name before the suffix,
+    ``sitl.gcs.tlog``), each with everything that link sent and received.
+Console
+    Every broadcast STATUSTEXT (arming, modes, takeoff, landing, failsafes, failures, refusals) and every
+    MISSION_ITEM_REACHED is printed on stderr with the simulated time, as PX4's console does; ``--quiet`` silences
+    these lines with the start-up and summary ones. On a cold numba cache, "compiling the flight code, once: ~N s".
 Stopping
     SIGINT/SIGTERM, ``--duration S`` (wall seconds) or ``--sim-duration S`` (simulated seconds) end the loop
     cleanly: logs closed, a summary line on stderr (``--stats-json PATH`` writes it as JSON). A numerically
@@ -66,6 +76,38 @@ MAX_PEERS = 8
 PEER_TIMEOUT_S = 120.0
 _MAX_SLEEP_S = 0.02
 _RERUN_PERIOD_S = 0.04  # wall seconds between live rerun frames (25 Hz)
+_SEVERITY = {0: "EMERG", 1: "ALERT", 2: "CRIT", 3: "ERROR", 4: "WARN", 5: "NOTICE", 6: "INFO", 7: "DEBUG"}
+
+
+def _compile_outlook(measured_s: float | None = None) -> tuple[bool, float]:
+    """(the numba cache of these sources is still empty, seconds the compile took last time on this machine, else
+    40); with ``measured_s``, remember it for next time."""
+    import os
+
+    if not os.environ.get("NUMBA_CACHE_DIR"):      # numba's default cache (fahex_sitl always sets one): unknown
+        return False, measured_s or 40.0
+    cache = Path(os.environ["NUMBA_CACHE_DIR"])
+    note = cache.parent / "last_compile_seconds"
+    if measured_s is not None:
+        try:
+            note.parent.mkdir(parents=True, exist_ok=True)
+            note.write_text(f"{measured_s:.1f}\n")
+        except OSError:
+            pass
+        return False, measured_s
+    cold = not (cache.is_dir() and next(cache.rglob("*.nbi"), None) is not None)
+    try:
+        estimate = float(note.read_text())
+    except (OSError, ValueError):
+        estimate = 40.0
+    return cold, estimate
+
+
+def _packet_key(buf: bytes) -> bytes:
+    """A packet without its sequence number, checksum and signature: equal for one message packed on two links."""
+    if buf[0] == 0xFD:                  # MAVLink 2: magic len incompat compat SEQ sys comp msgid[3] payload
+        return bytes(buf[:4]) + bytes(buf[5:10 + buf[1]])
+    return bytes(buf[:2]) + bytes(buf[3:6 + buf[1]])     # MAVLink 1: magic len SEQ sys comp msgid payload
 
 
 def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
@@ -103,6 +145,7 @@ class DaemonConfig:
     controllers: Path | None = None
     mission: Path | None = None
     tlog: Path | None = None
+    tlog_per_link: bool = False
     duration_s: float | None = None
     sim_duration_s: float | None = None
     params: tuple[tuple[str, float], ...] = ()
@@ -173,7 +216,12 @@ class UdpLink:
         self.local = self.sock.getsockname()
         self.remote = None
         if cfg.remote is not None:
-            self.remote = (socket.gethostbyname(cfg.remote[0]), cfg.remote[1])
+            try:
+                self.remote = (socket.gethostbyname(cfg.remote[0]), cfg.remote[1])
+            except OSError as err:
+                self.sock.close()
+                raise ConfigError(f"link {cfg.name}", "remote", f"cannot resolve host {cfg.remote[0]!r}: "
+                                                                f"{err.strerror or err}") from None
         self.peers: dict[tuple[str, int], float] = {}
         from pymavlink.dialects.v20 import common as mavlink
 
@@ -288,6 +336,7 @@ class SitlDaemon:
     """The vehicle process: build with a :class:`DaemonConfig`, then :meth:`run` until stopped."""
 
     def __init__(self, cfg: DaemonConfig, clock: BootClock | None = None):
+        cold, estimate = _compile_outlook()     # before the imports: some kernels compile when imported
         import numpy as np
 
         from ..control.artifact import load_cascade
@@ -297,6 +346,7 @@ class SitlDaemon:
         from .engine import ClosedLoop, EngineOptions
         from .mavlink_vehicle import MavlinkVehicle
         from .params import build_param_store
+        from ..progress import phase
         from .vehicle_logic import Autopilot
 
         self.cfg = cfg
@@ -312,9 +362,6 @@ class SitlDaemon:
         controllers = load_cascade(cfg.controllers, vehicle_hash=vehicle.hash(), dt=dt)
         self.controller_source = source
         state = initial_state(euler=(0.0, 0.0, math.radians(cfg.home.yaw_deg)))
-        # compile (or load from the cache) the closed loop before announcing "ready": one tick of a throwaway copy
-        ClosedLoop(vehicle, controllers, opts, np.random.default_rng(0), state=state).advance_ticks(1)
-        self.loop = ClosedLoop(vehicle, controllers, opts, np.random.default_rng(cfg.seed), state=state)
         self.params = build_param_store(vehicle, sysid=cfg.sysid, speedup=cfg.speedup, control_hz=opts.control_hz,
                                         physics_hz=opts.physics_hz, controller_source=source,
                                         max_accel=opts.max_accel, max_tilt_deg=opts.max_tilt_deg,
@@ -325,25 +372,48 @@ class SitlDaemon:
             res = self.params.set(name, value)
             if not res.ok:
                 raise ConfigError("--param", name, res.reason)
+        plan = None                     # every mistake in the input is found before the (long) first compile
+        if cfg.mission is not None:
+            try:
+                plan = load_mission(cfg.mission)
+            except MissionFileError as err:     # its message already names the file (and the line)
+                raise ConfigError(err.source, err.where, err.detail) from None
+            except OSError as err:
+                raise ConfigError(str(cfg.mission), "", f"cannot read the mission ({err.strerror or err})") from None
+        self.links = [UdpLink(i, lc, cfg.sysid) for i, lc in enumerate(cfg.links)]
+        # compile (or load from the cache) the closed loop before announcing "ready": one tick of a throwaway copy
+        if cold:
+            self.log(f"compiling the flight code, once: ~{estimate:.0f} s (numba; later starts load it from the cache)")
+        t0 = time.perf_counter()
+        with phase("compiling the flight code", estimate, enabled=cold and not cfg.quiet):
+            ClosedLoop(vehicle, controllers, opts, np.random.default_rng(0), state=state).advance_ticks(1)
+        if cold:
+            _compile_outlook(time.perf_counter() - t0)
+            self.log(f"compiled in {time.perf_counter() - t0:.0f} s")
+        self.loop = ClosedLoop(vehicle, controllers, opts, np.random.default_rng(cfg.seed), state=state)
         self.frame = LocalFrame(GeoPoint(cfg.home.lat_deg, cfg.home.lon_deg, cfg.home.alt_m))
         self.autopilot = Autopilot(self.loop, self.params, self.frame)
-        self.links = [UdpLink(i, lc, cfg.sysid) for i, lc in enumerate(cfg.links)]
         if cfg.signing is not None:
             for ln in self.links:
                 ln.set_signing(cfg.signing)
         self.mav = MavlinkVehicle(self.autopilot, self.params, self.clock, sysid=cfg.sysid,
                                   n_links=len(self.links))
-        if cfg.mission is not None:
-            try:
-                plan = load_mission(cfg.mission)
-            except (MissionFileError, OSError) as err:
-                raise ConfigError(str(cfg.mission), "", str(err)) from None
+        self.mav.on_dropped = self._console   # events during an injected MAVLink signal loss still reach the console
+        if plan is not None:
             ok, reason = self.mav.preload(plan)
             if not ok:
                 raise ConfigError(str(cfg.mission), "", reason)
         self.pacer = Pacer(float(self.params["SIM_SPEEDUP"]))
         self.chunk = chunk_ticks(self.pacer.speedup, self.loop.dt)
-        self.tlog = TlogWriter(cfg.tlog, self.clock.unix_usec) if cfg.tlog is not None else None
+        self.tlog: TlogWriter | None = None                         # one file: each packet once per direction
+        self.link_tlogs: list[TlogWriter] | None = None             # --tlog-per-link: one file per link
+        if cfg.tlog is not None and cfg.tlog_per_link:
+            path = Path(cfg.tlog)
+            self.link_tlogs = [TlogWriter(path.with_name(f"{path.stem}.{ln.cfg.name}{path.suffix or '.tlog'}"),
+                                          self.clock.unix_usec) for ln in self.links]
+        elif cfg.tlog is not None:
+            self.tlog = TlogWriter(cfg.tlog, self.clock.unix_usec)
+        self.tlogs = ([self.tlog] if self.tlog is not None else []) + (self.link_tlogs or [])
         self.counters: Counter = Counter()
         self._stop: str | None = None
         self._errors_shown = 0
@@ -354,7 +424,31 @@ class SitlDaemon:
         if self._stop is None:
             self._stop = reason
 
+    def _console(self, outs: list) -> None:
+        """Flight events on stderr, as PX4's console shows them, with the simulated time: every broadcast STATUSTEXT
+        (arming, modes, takeoff, landing, failsafes, failures, refusals), every MISSION_ITEM_REACHED, and the lift-off
+        (the landed state turning to TAKEOFF)."""
+        if self.cfg.quiet:
+            return
+        for link_index, msg in outs:
+            kind = msg.get_type()
+            if link_index is not None or kind not in ("STATUSTEXT", "MISSION_ITEM_REACHED", "EXTENDED_SYS_STATE"):
+                continue
+            if kind == "EXTENDED_SYS_STATE":    # broadcast only when the landed state changes
+                if msg.landed_state != 3:       # MAV_LANDED_STATE_TAKEOFF (landing has its own STATUSTEXT)
+                    continue
+                level, text = "INFO", "Takeoff detected"
+            elif kind == "STATUSTEXT":
+                text = msg.text.decode("ascii", "replace") if isinstance(msg.text, bytes) else str(msg.text)
+                level = _SEVERITY.get(int(msg.severity), "INFO")
+                text = text.rstrip("\0")
+            else:
+                level, text = "INFO", f"Mission item {msg.seq} reached"
+            print(f"fahex-sitl: {level:<5} [{self.loop.t:8.2f} s] {text}", file=sys.stderr, flush=True)
+
     def _dispatch(self, outs: list, now: float) -> None:
+        self._console(outs)
+        logged: dict[bytes, int] = {}   # packets of this batch in the tlog (without seq, checksum) -> their link
         for link_index, msg in outs:
             targets = self.links if link_index is None else (self.links[link_index],)
             for ln in targets:
@@ -370,7 +464,11 @@ class SitlDaemon:
                 ln.send(buf, tg)
                 self.counters["tx_msgs"] += 1
                 if self.tlog is not None:
-                    self.tlog.write(buf)
+                    key = _packet_key(buf)
+                    if logged.setdefault(key, ln.index) == ln.index:    # not a copy sent on another link
+                        self.tlog.write(buf)
+                if self.link_tlogs is not None:
+                    self.link_tlogs[ln.index].write(buf)
 
     def _show_error(self, text: str) -> None:
         if self._errors_shown < 20:
@@ -393,6 +491,8 @@ class SitlDaemon:
                     self.counters["rx_msgs"] += 1
                     if self.tlog is not None:
                         self.tlog.write(msg.get_msgbuf())
+                    if self.link_tlogs is not None:
+                        self.link_tlogs[ln.index].write(msg.get_msgbuf())
                     if kind == "SETUP_SIGNING" and msg.target_system in (self.cfg.sysid, 0):
                         self._setup_signing(msg)
                         continue
@@ -484,8 +584,8 @@ class SitlDaemon:
                     self._show_error(f"in the vehicle loop:\n{traceback.format_exc()}")
                     outs = []
                 self._dispatch(outs, now)
-                if self.tlog is not None:
-                    self.tlog.flush()
+                for tl in self.tlogs:
+                    tl.flush()
                 now = clock.now()
                 wait = min(self.pacer.wait(loop.t, now), mav.next_due() - now, _MAX_SLEEP_S)
                 if wait > 0.0:
@@ -506,8 +606,8 @@ class SitlDaemon:
             counters.update({f"mav_{k}": v for k, v in mav.counters.items()})
             counters["pacer_overruns"] = self.pacer.overruns
             summary = RunSummary(reason, float(loop.t), wall, counters)
-            if self.tlog is not None:
-                self.tlog.close()
+            for tl in self.tlogs:
+                tl.close()
             if recorder is not None:
                 recorder.close()
             for ln in self.links:
@@ -550,12 +650,16 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--speedup", type=float, default=1.0,
                    help="simulated seconds per wall second (default 1; 0 = as fast as possible)")
     p.add_argument("--instance", type=int, default=0,
-                   help="instance N: sysid N+1, every default port +N (default 0)")
+                   help="instance N (0..253): sysid N+1, GCS link on local port 18570+N and API link 14580+N -> "
+                        "14540+N; the GCS link still sends to 14550 for every N, as PX4 does (default 0)")
     p.add_argument("--home", type=str, default=None, metavar="LAT,LON,ALT[,YAW]",
                    help="start position and heading (default PX4's 47.397742,8.545594,488,0); write "
                         "--home=LAT,... when LAT is negative")
     p.add_argument("--mission", type=Path, default=None, help="preload a mission (QGC WPL 110 or .plan)")
-    p.add_argument("--tlog", type=Path, default=None, help="write a MAVProxy-format .tlog of both directions")
+    p.add_argument("--tlog", type=Path, default=None,
+                   help="write a MAVProxy-format .tlog: every packet once per direction")
+    p.add_argument("--tlog-per-link", action="store_true",
+                   help="with --tlog: one file per link instead (sitl.tlog -> sitl.gcs.tlog, sitl.api.tlog, ...)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S wall-clock seconds")
     p.add_argument("--sim-duration", type=float, default=None, metavar="S",
                    help="stop after S simulated seconds (soak runs)")
@@ -571,9 +675,12 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
                    help="where the API link sends (default 127.0.0.1:14540+N)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter at start-up (repeatable), e.g. RTL_RETURN_ALT=15")
-    p.add_argument("--seed", type=int, default=0, help="seed of sensor noise and turbulence")
+    from ..cli import seed_int
+
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of sensor noise and turbulence (>= 0)")
     p.add_argument("--stats-json", type=Path, default=None, help="write the run summary as JSON at exit")
-    p.add_argument("--quiet", action="store_true", help="no start-up and summary lines on stderr")
+    p.add_argument("--quiet", action="store_true",
+                   help="nothing on stderr but errors: no start-up, flight-event and summary lines")
     p.add_argument("--signing-key", type=str, default=None, metavar="KEY",
                    help="MAVLink 2 signing: 64 hex digits, or a passphrase (key = SHA-256, as MAVProxy's 'signing "
                         "setup'); unsigned, wrongly signed and replayed packets are then rejected and counted")
@@ -609,6 +716,13 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
         raise ConfigError("command line", "", str(err)) from None
     if not links:
         raise ConfigError("command line", "", "no link left (--no-gcs and --no-api without --listen/--out)")
+    for lc in links:                     # before the compile, not after it
+        if lc.remote is not None:
+            try:
+                socket.gethostbyname(lc.remote[0])
+            except OSError as err:
+                raise ConfigError(f"link {lc.name}", "remote", f"cannot resolve host {lc.remote[0]!r}: "
+                                                               f"{err.strerror or err}") from None
     params = []
     for spec in args.param:
         name, eq, value = spec.partition("=")
@@ -618,13 +732,15 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
             params.append((name.strip(), float(value)))
         except ValueError:
             raise ConfigError("--param", spec, "expected NAME=VALUE with a number") from None
+    if args.tlog_per_link and args.tlog is None:
+        raise ConfigError("--tlog-per-link", "", "needs --tlog PATH (the per-link files are named after it)")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError("--duration", "", f"must be > 0 seconds, got {args.duration}")
     if args.sim_duration is not None and not (math.isfinite(args.sim_duration) and args.sim_duration > 0):
         raise ConfigError("--sim-duration", "", f"must be > 0 seconds, got {args.sim_duration}")
     return DaemonConfig(links=tuple(links), instance=n, speedup=float(args.speedup), home=home,
                         vehicle=args.vehicle, controllers=args.controllers,
-                        mission=args.mission, tlog=args.tlog,
+                        mission=args.mission, tlog=args.tlog, tlog_per_link=bool(args.tlog_per_link),
                         duration_s=args.duration, sim_duration_s=args.sim_duration, params=tuple(params),
                         seed=int(args.seed),
                         stats_json=args.stats_json, quiet=bool(args.quiet), rerun=args.rerun,
