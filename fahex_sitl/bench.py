@@ -44,16 +44,30 @@ def bench_rk4(payload: bool = False, steps: int = 200_000, repeats: int = 5) -> 
     return {"rk4_us_per_step": loop * 1e6, "rk4_us_per_python_call": call * 1e6}
 
 
-def bench_design() -> dict:
-    """Wall-clock seconds of the whole cascade design (four loops, full and reduced order, analysis)."""
-    from .design.cascade_design import design_cascade
-    from .model.vehicle import default_vehicle
+def bench_design(runs: int = 3) -> dict:
+    """Wall-clock seconds of ``fahex-sitl design`` (four loops: full-order references, structured syntheses,
+    analysis, artifacts) and of ``fahex-sitl analyze`` (μ margins, worst case, draws, flights), each run alone in a
+    fresh process: median, min and max of ``runs`` runs."""
+    import subprocess
+    import sys
+    import tempfile
 
-    t0 = time.perf_counter()
-    designs = design_cascade(default_vehicle())
-    out = {"design_seconds": time.perf_counter() - t0}
-    for name, d in designs.items():
-        out[f"design_{name}_seconds"] = d.seconds
+    out = {}
+    for key, args in (("design", ["design", "--json", "--no-plots", "--output"]),
+                      ("analyze", ["analyze", "--json", "--no-plots"])):
+        times = []
+        for _ in range(runs):
+            with tempfile.TemporaryDirectory() as tmp:
+                cmd = [sys.executable, "-m", "fahex_sitl.cli", *args] + ([tmp] if key == "design" else [])
+                t0 = time.perf_counter()
+                r = subprocess.run(cmd, capture_output=True, text=True)
+                times.append(time.perf_counter() - t0)
+                if r.returncode != 0:
+                    raise RuntimeError(f"fahex-sitl {key} failed: {r.stderr.strip().splitlines()[-1:]}")
+        out[f"{key}_seconds"] = float(np.median(times))
+        out[f"{key}_seconds_min"] = float(np.min(times))
+        out[f"{key}_seconds_max"] = float(np.max(times))
+        out[f"{key}_runs"] = runs
     return out
 
 

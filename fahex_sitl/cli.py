@@ -220,8 +220,11 @@ def cmd_design(args: argparse.Namespace) -> int:
     if args.loops is not None:
         loops = {n: load_loop(args.loops / f"{n}.yaml") for n in LOOP_ORDER}
     log = (lambda s: print(s, file=sys.stderr)) if args.json else print
+    from .progress import bar
+
     t0 = time.perf_counter()
-    designs = design_cascade(v, loops, progress=log)
+    with bar(total=1, desc="design: syntheses", unit="axis", enabled=not args.json) as b:
+        designs = design_cascade(v, loops, progress=log, bar=b)
     seconds = time.perf_counter() - t0
     out_dir = CONTROLLERS_DIR if args.install else args.output
     paths = write_artifacts(v, designs, out_dir, control_hz=args.control_hz)
@@ -372,8 +375,11 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     """Sect. 4.3: μ-analysis (robust stability, modal margin, worst-case ||d->z1||) with cross-checks."""
     from .robust.report import format_report, plot_analysis, run_analysis
 
+    from .progress import bar
+
     v = _vehicle(args)
-    r = run_analysis(v, draws=args.draws, fly=not args.no_flight)
+    with bar(total=1, desc="analyze", unit="step", enabled=not args.json) as b:
+        r = run_analysis(v, draws=args.draws, fly=not args.no_flight, bar=b)
     r["figures"] = [] if args.no_plots else [str(p) for p in plot_analysis(r, args.out)]
     r.pop("_curves")
     _emit(args, r, format_report(r) + "".join(f"\n  figure: {f}" for f in r["figures"]))

@@ -153,5 +153,16 @@ def test_analyze_cli_json_keys_and_consistency():
     for k in ("modal_margin", "rs_margin", "worst_case_gain", "nominal_gain", "mu_upper", "mu_lower"):
         assert k in d, k
     assert d["mu_lower"] <= d["mu_upper"] * (1 + 1e-9)
-    assert d["worst_case_gain"] >= d["nominal_gain"] * (1 - 1e-6)
     assert d["rs_margin"] > 1.0  # the cascade is robustly stable over the whole +-20 % box
+    # the paper's claim (Sect. 4.3, modal margin 1.04): the whole +-20 % box keeps every pole in Re < -0.6,
+    # zeta > 0.55. The margin is certified by the D-G upper bound (no tolerance: a bound, not an estimate)
+    assert d["modal_margin"] >= 1.0
+    assert d["draws_unit_box"]["violations"] == 0 and d["draws_modal_box"]["violations"] == 0
+    # unweighted thrust-loop d -> e: the worst case is a real parameter combination (the lower bound is attained
+    # by an explicit delta) and strictly above the nominal value, as the paper's 0.0189 is above 0.0180
+    assert d["worst_case_gain_lower"] > d["nominal_gain"] * (1 + 1e-3)
+    assert d["worst_case_gain"] >= d["worst_case_gain_lower"] * (1 - 1e-9)
+    # the weighted Eq. (12) channel peaks at DC, where m and tau do not act: its worst case is its nominal value
+    # to the bisection's width (16 halvings of the log-bracket from the nominal value to 20x: < 1e-4 relative)
+    assert d["weighted_nominal_gain_frequency_rad_s"] == 0.0
+    assert d["weighted_worst_case_gain"] == pytest.approx(d["weighted_nominal_gain"], rel=1e-4)

@@ -108,6 +108,8 @@ class AxisSynthesis:
     starts: list  # StartRecord of every start, in start order
     refined: list
     seconds: float = 0.0
+    mirror_of: str | None = None  # designed as this axis with the controls' signs flipped (see mirror_of())
+    signs: list | None = None
 
     @property
     def gammas(self) -> np.ndarray:
@@ -118,10 +120,13 @@ class AxisSynthesis:
     def summary(self, tol: float = 0.005) -> dict:
         g = self.gammas
         best = float(g.min()) if g.size else float("inf")
-        return {"starts": len(self.starts), "gamma_best": best,
+        extra = {} if self.mirror_of is None else {"mirror_of": self.mirror_of, "signs": self.signs}
+        return {**extra, "starts": len(self.starts), "gamma_best": best,
                 "gamma_spread": float((g.max() - best) / best) if g.size else float("inf"),
                 "starts_at_best": int(np.sum(g <= best * (1.0 + tol))),
-                "gamma_starts": [float(r.gamma) for r in self.starts]}
+                "gamma_starts": [float(r.gamma) for r in self.starts],
+                "seconds_starts": [round(float(r.seconds), 3) for r in self.starts],
+                "iterations_starts": [int(r.iterations) for r in self.starts], "seconds": float(self.seconds)}
 
 
 def reduced_start(gp: GeneralizedPlant, order: int, channels) -> StateSpace | None:
@@ -305,6 +310,45 @@ def _synthesise_job(job):
     return synthesise(loop, a, b, vehicle=vehicle, max_time=max_time)
 
 
+def _plants(loop: LoopDefinition, a, b, vehicle) -> list[StateSpace]:
+    return [build_generalized_plant(loop, a, b).P] + [m.P for m in robust_models(loop, vehicle)]
+
+
+def mirror_of(first: LoopDefinition, other: LoopDefinition, a, b, vehicle) -> np.ndarray | None:
+    """Signs ``s`` (one per control input) such that ``other``'s design problem is ``first``'s with the controls
+    (and the input disturbances, and their weighted outputs z₂) multiplied by ``s`` — as the guidance loop's y axis
+    is its x axis with φ for −θ. Then ``diag(s) K`` solves ``other`` exactly as ``K`` solves ``first`` (every norm and
+    every pole is the same), so it is designed once. None if no such signs exist."""
+    if (len(first.inputs), len(first.outputs), first.controller, first.synthesis, first.We, first.Wu, first.Wd,
+            first.Wn, first.Wn_rate, first.poles, first.robust) != \
+            (len(other.inputs), len(other.outputs), other.controller, other.synthesis, other.We, other.Wu, other.Wd,
+             other.Wn, other.Wn_rate, other.poles, other.robust):
+        return None
+    p1, p2 = _plants(first, a, b, vehicle), _plants(other, a, b, vehicle)
+    if len(p1) != len(p2):
+        return None
+    ny, nu = len(first.outputs), len(first.inputs)
+    for signs in itertools.product((1.0, -1.0), repeat=nu):
+        s = np.array(signs)
+        ok = True
+        for q1, q2 in zip(p1, p2):
+            cin = np.ones(q1.nu)
+            cin[ny:ny + nu] = s          # d
+            cin[-nu:] = s                # u
+            rout = np.ones(q1.ny)
+            rout[ny:ny + nu] = s         # z2 = Wu u
+            B1, D1 = q1.B * cin, (q1.D * cin) * rout[:, None]
+            C1 = q1.C * rout[:, None]
+            if not (q1.A.shape == q2.A.shape and np.allclose(q1.A, q2.A, rtol=1e-12, atol=1e-12)
+                    and np.allclose(B1, q2.B, rtol=1e-12, atol=1e-12) and np.allclose(C1, q2.C, rtol=1e-12, atol=1e-12)
+                    and np.allclose(D1, q2.D, rtol=1e-12, atol=1e-12)):
+                ok = False
+                break
+        if ok:
+            return s
+    return None
+
+
 def _full_norms(gp: GeneralizedPlant, K: StateSpace, channels) -> np.ndarray:
     return evaluate(gp.P, K, channels)[1]
 
@@ -361,32 +405,64 @@ def antiwindup_gain(ad: np.ndarray, cd: np.ndarray) -> np.ndarray:
 
 
 def design_cascade(vehicle: VehicleConfig, loops: dict[str, LoopDefinition] | None = None, *,
-                   progress=None, max_time: float | None = None, workers: int | None = None) -> dict[str, LoopDesign]:
+                   progress=None, max_time: float | None = None, workers: int | None = None,
+                   bar=None) -> dict[str, LoopDesign]:
     """Design the four loops on the hover linearisation of ``vehicle`` (our own model, Eq. 8).
 
     The syntheses of the loops' axes are independent pure functions of (loop file, vehicle): they run in
     ``workers`` processes (default: one per core, at most 2 here), and the results, gathered in loop order, do
-    not depend on which worker ran what.
+    not depend on which worker ran what. ``bar``: a progress bar (``total`` and ``update()``, as tqdm's) advanced
+    after each axis.
     """
     import os
 
     a, b = linearize(vehicle)
     loops = loops or default_loops()
-    jobs, owner = [], []
+    jobs, owner, mirrors = [], [], {}  # mirrors: index in ``owner`` -> (index of the job it mirrors, signs)
     for name in LOOP_ORDER:
         axes = loop_axes(loops[name], a, b)
+        first = None
         for ax in axes or [None]:
-            jobs.append((ax.loop if axes else loops[name], a, b, vehicle, max_time))
+            sub = ax.loop if axes else loops[name]
+            s = mirror_of(first, sub, a, b, vehicle) if first is not None else None
+            if s is not None:
+                mirrors[len(owner)] = (first_job, s, sub.name)
+            else:
+                jobs.append((sub, a, b, vehicle, max_time))
             owner.append(name)
+            if first is None:
+                first, first_job = sub, len(jobs) - 1
     workers = min(os.cpu_count() or 1, len(jobs)) if workers is None else max(1, int(workers))
+    if bar is not None:
+        bar.total = len(jobs)
+        bar.refresh()
+    results = []
     if workers > 1:
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
-            results = list(pool.map(_synthesise_job, jobs))
+        with multiprocessing.get_context("fork").Pool(workers) as pool:
+            for r in pool.imap(_synthesise_job, jobs):  # in job order, whatever finishes first
+                results.append(r)
+                if bar is not None:
+                    bar.set_postfix_str(r.name)
+                    bar.update()
     else:
-        results = [_synthesise_job(j) for j in jobs]
+        for j in jobs:
+            results.append(_synthesise_job(j))
+            if bar is not None:
+                bar.set_postfix_str(results[-1].name)
+                bar.update()
+    parts, it = [], iter(results)
+    for i, name in enumerate(owner):
+        if i in mirrors:
+            src, sgn, sub_name = results[mirrors[i][0]], mirrors[i][1], mirrors[i][2]
+            k = src.K
+            parts.append(dataclasses.replace(src, name=sub_name, mirror_of=src.name, signs=sgn.tolist(),
+                                             K=StateSpace(k.A, k.B, sgn[:, None] * k.C, sgn[:, None] * k.D),
+                                             seconds=0.0))
+        else:
+            parts.append(next(it))
+    results = parts
     return {name: design_loop(loops[name], a, b, vehicle=vehicle, progress=progress,
                               parts=[r for r, o in zip(results, owner) if o == name]) for name in LOOP_ORDER}
 

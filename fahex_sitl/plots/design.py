@@ -16,6 +16,19 @@ _TITLES = {"S": "S: r → r − y (tracking)", "KS": "KS: r → u (control effor
 _WEIGHT = {"S": "r->z1", "KS": "r->z2", "Sd": "d->z1", "Sn": "n->z1"}
 
 
+def _unit(name: str) -> str:
+    if name.startswith("F"):
+        return "N"
+    if name.startswith("tau"):
+        return "N m"
+    return "rad" if name in ("phi", "theta", "psi") else "m"
+
+
+_UNITS = {"S": lambda lp: "—", "Sn": lambda lp: "—",
+          "KS": lambda lp: f"{_unit(lp.inputs[0])} per {_unit(lp.outputs[0])}",
+          "Sd": lambda lp: f"{_unit(lp.outputs[0])} per {_unit(lp.inputs[0])}"}
+
+
 def plot_sensitivities(design, out_dir: str | Path) -> Path:
     """Fig. 9 for one loop: |S|, |KS|, |S_d|, |S_n| of the reduced- and full-order designs, with the bounds
     γ/|W| implied by the templates (dashed)."""
@@ -34,10 +47,11 @@ def plot_sensitivities(design, out_dir: str | Path) -> Path:
         ax.loglog(w, full[key], "r--", lw=1.3, label=f"full order {design.K_full.nx}")
         ax.loglog(w, bounds[key], "k:", lw=1.0, label="γ / |template|")
         ch = _WEIGHT[key]
-        ax.set_title(f"{_TITLES[key]}   ‖T_{ch}‖∞ = {design.norms[ch]:.4g} (full {design.norms_full[ch]:.3g})",
-                     fontsize=9)
+        ax.set_title(f"{_TITLES[key]}\nweighted channel {ch}: ‖W·T‖∞ = {design.norms[ch]:.4g} "
+                     f"(full order {design.norms_full[ch]:.3g})", fontsize=9)
         ax.grid(True, which="both", alpha=0.25)
         ax.set_xlabel("ω (rad/s)")
+        ax.set_ylabel(f"|{key}(jω)|, unweighted ({_UNITS[key](loop)})", fontsize=9)
         if key == "S":
             ax.axhline(1 / np.sqrt(2), color="g", lw=0.8)
             ax.axvline(design.bandwidth_rad_s, color="g", lw=0.8)
@@ -63,15 +77,19 @@ def plot_poles(designs: dict, out_dir: str | Path) -> Path:
         lim = max(5.0, 1.2 * max(np.abs(d.poles).max(), 1.0))
         lim = min(lim, 40.0)
         r = np.linspace(0, lim, 2)
-        ax.plot(-0.7 * r, np.sqrt(1 - 0.49) * r, "k:", lw=0.8)
+        ax.plot(-0.7 * r, np.sqrt(1 - 0.49) * r, "k:", lw=0.8, label="ζ = 0.7 (paper Sect. 4.3)")
         ax.plot(-0.7 * r, -np.sqrt(1 - 0.49) * r, "k:", lw=0.8)
-        ax.axvline(-0.65, color="g", lw=0.8)
+        ax.axvline(-0.65, color="g", lw=0.8, label="Re = −0.65")
+        ax.fill_betweenx([-lim, lim], -0.65, 0.5, color="r", alpha=0.06, lw=0)
         ax.set_xlim(-lim, 0.5)
         ax.set_ylim(-lim / 2, lim / 2)
         ax.set_title(f"{name}: min ζ = {damping(d.poles).min():.2f}", fontsize=9)
         ax.grid(True, alpha=0.3)
         ax.set_xlabel("Re (1/s)")
-    np.atleast_1d(axes)[0].legend(fontsize=8)
+        ax.set_ylabel("Im (rad/s)")
+    np.atleast_1d(axes)[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle("closed-loop poles on the design plants (no motors); spec: left of Re = −0.65 and inside the "
+                 "ζ = 0.7 lines (shaded: Re > −0.65)", fontsize=10)
     fig.tight_layout()
     p = out / "loop_poles.png"
     fig.savefig(p, dpi=110)

@@ -29,7 +29,7 @@ __all__ = ["sector_boundary", "BoundaryMargin", "boundary_margin", "stability_ma
            "check_boundary_pole", "in_sector"]
 
 
-def sector_boundary(sigma: float, zeta_min: float, r_max: float, n_seg: int = 25, n_ray: int = 120):
+def sector_boundary(sigma: float, zeta_min: float, r_max: float, n_seg: int = 15, n_ray: int = 70):
     """The upper half of ∂𝒟, 𝒟 = {Re s < −σ, ζ > ζ_min}, as a curve ``s(t)`` and a grid of ``t``.
 
     ``t ∈ [0, 1]``: the vertical segment ``s = −σ + j t σ tan θ``; ``t > 1``: the damping ray
@@ -129,7 +129,7 @@ def boundary_margin(unc: UncertainSystem, curve, t: np.ndarray, nominal_inside: 
 
 def stability_margin(unc: UncertainSystem, w: np.ndarray | None = None, **kw) -> BoundaryMargin:
     """Robust stability margin: μ of N₁₁ on s = jω."""
-    w = np.r_[0.0, np.logspace(-2, 3, 110)] if w is None else np.asarray(w, float)
+    w = np.r_[0.0, np.logspace(-2, 3, 60)] if w is None else np.asarray(w, float)
     p = unc.N.poles()
     return boundary_margin(unc, lambda t: 1j * np.asarray(t, float), w, bool(np.all(p.real < 0)), **kw)
 

@@ -65,22 +65,39 @@ def _call(task):
     return fn(*args, **kw)
 
 
-def _run_tasks(tasks: list, workers: int | None) -> list:
+def _run_tasks(tasks: list, workers: int | None, step=lambda name: None) -> list:
     import os
 
     workers = min(os.cpu_count() or 1, len(tasks)) if workers is None else max(1, int(workers))
+    out = []
     if workers == 1:
-        return [_call(t) for t in tasks]
+        for t in tasks:
+            out.append(_call(t))
+            step(t[0].__name__)
+        return out
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
-        return list(pool.map(_call, tasks))
+    with multiprocessing.get_context("fork").Pool(workers) as pool:
+        for t, r in zip(tasks, pool.imap(_call, tasks)):  # in task order
+            out.append(r)
+            step(t[0].__name__)
+    return out
 
 
 def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2000, seed: int = 0,
-                 fly: bool = True, lateral_mode: str = "force_first", workers: int | None = None) -> dict:
-    """All figures of the analysis as one JSON-able dict (see the module docstring)."""
+                 fly: bool = True, lateral_mode: str = "force_first", workers: int | None = None,
+                 bar=None) -> dict:
+    """All figures of the analysis as one JSON-able dict (see the module docstring). ``bar``: a progress bar
+    (tqdm's ``total``/``update``) advanced after each step."""
+
+    def step(name: str) -> None:
+        if bar is not None:
+            bar.set_postfix_str(name)
+            bar.update()
+
+    if bar is not None:
+        bar.total = 4 + 3 + (2 if fly else 0)
+        bar.refresh()
     from ..control.artifact import load_cascade
     from ..model.vehicle import default_vehicle
 
@@ -95,7 +112,7 @@ def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2
              (worst_case_gain, (thrust_lft(v, arts, k=k, weighted=False),), {}),  # unweighted ‖d → e‖ (paper 0.0180)
              # the Eq. (12) channel W_e S_d W_d peaks at DC, where m and τ do not act: a coarse grid shows it
              (worst_case_gain, (thrust_lft(v, arts, k=k),), {"w": np.r_[0.0, np.logspace(-3, 3, 13)]})]
-    rs, md, wc, wc_w = _run_tasks(tasks, workers)
+    rs, md, wc, wc_w = _run_tasks(tasks, workers, step)
     rng = np.random.default_rng(seed)
     out: dict = {
         "uncertain_parameters": [p.name for p in unc.params], "k": k, "lateral_mode": lateral_mode,
@@ -125,11 +142,24 @@ def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2
     if md.worst_delta is not None:
         out["modal_worst_pole_distance"] = check_boundary_pole(unc, md.worst_delta, md.s_worst)
     out["draws_modal_box"] = _draws(unc, md.margin, draws, rng, PAPER["sigma"], PAPER["zeta_min"])
+    step("draws in the modal box")
     out["draws_rs_box"] = _draws(unc, rs.margin, draws // 2, rng, None, None)
+    step("draws in the stability box")
     out["draws_unit_box"] = _draws(unc, 1.0, draws // 2, rng, PAPER["sigma"], PAPER["zeta_min"])
-    if fly and rs.worst_delta is not None:
+    step("draws in the unit box")
+    out["rs_mu_infinity"] = rs.mu_inf
+    # the destabilising δ is flown only where it is a vehicle: at 1.1 × δ every parameter must stay positive
+    # (1 + k δ > 0); beyond, the LFT's inverse parameters 1/m, 1/I, 1/τ have no physical meaning
+    flyable = rs.worst_delta is not None and float(np.max(np.abs(1.1 * k * rs.worst_delta))) < 1.0
+    if fly and flyable:
         out["flight_rs_0.9"] = _fly(v, unc, 0.9 * rs.worst_delta)
+        step("flight at 0.9 x the critical delta")
         out["flight_rs_1.1"] = _fly(v, unc, 1.1 * rs.worst_delta)
+        step("flight at 1.1 x the critical delta")
+    elif fly:
+        out["flights_skipped"] = ("the destabilising parameter combination lies beyond the physical range "
+                                  f"(a parameter at 1 {float(np.min(k * rs.worst_delta)):+.2f} of its nominal value)"
+                                  if rs.worst_delta is not None else "no destabilising combination found")
     out["_curves"] = {"rs_w": rs.sweep.s.imag, "rs_up": rs.sweep.upper, "rs_lo": rs.sweep.lower,
                       "md_s": md.sweep.s, "md_up": md.sweep.upper, "md_lo": md.sweep.lower,
                       "wc_w": wc.w, "wc_up": wc.upper_curve, "wc_nom": wc.nominal_curve,
@@ -149,7 +179,9 @@ def format_report(r: dict) -> str:
              f"{'  mu upper / lower on the sector boundary':44s} {r['mu_upper']:6.3f}/{r['mu_lower']:5.3f} "
              f"{p['mu_upper_modal']:10.2f}",
              f"{'  gap (upper-lower)/upper':44s} {r['mu_gap']:12.2e}",
-             f"{'robust stability margin':44s} {r['rs_margin']:12.4f} {'-':>10s}",
+             f"{'robust stability margin':44s} {r['rs_margin']:12.4f} {'-':>10s}"
+             + ("  (bounded by mu at s = inf: 1/m, 1/I, 1/tau reach 0 at this size)"
+                if r.get("rs_mu_infinity", 0) >= r["rs_mu_upper"] * (1 - 1e-9) else ""),
              f"{'  mu upper / lower on jw, at w (rad/s)':44s} {r['rs_mu_upper']:6.3f}/{r['rs_mu_lower']:5.3f} "
              f"  w={r['rs_frequency_rad_s']:.2f}",
              f"{'  gap':44s} {r['rs_gap']:12.2e}",
@@ -170,6 +202,8 @@ def format_report(r: dict) -> str:
     for key in ("rs_worst_pole_distance", "modal_worst_pole_distance"):
         if key in r:
             lines.append(f"{key}: {r[key]:.2e} (pole of the closed loop with the worst delta, to the boundary point)")
+    if "flights_skipped" in r:
+        lines.append(f"nonlinear flights of the critical delta: skipped, {r['flights_skipped']}")
     for key in ("flight_rs_0.9", "flight_rs_1.1"):
         if key in r:
             f = r[key]
@@ -199,6 +233,9 @@ def plot_analysis(r: dict, out: Path) -> list[Path]:
     ax[0].semilogx(w, c["rs_up"], ".-", ms=2, label="upper (D-G)")
     m = c["rs_lo"] > 0
     ax[0].semilogx(w[m], c["rs_lo"][m], "rx", label="lower")
+    if r.get("rs_mu_infinity"):
+        ax[0].axhline(r["rs_mu_infinity"], color="k", ls=":", lw=0.8,
+                      label=f"mu at s = inf: {r['rs_mu_infinity']:.3f} (parameter reaches 0)")
     ax[0].set(xlabel="w (rad/s)", ylabel="mu", title=f"robust stability, margin {r['rs_margin']:.3f}")
     s = c["md_s"]
     ax[1].semilogx(np.abs(s), c["md_up"], ".-", ms=2, label="upper (D-G)")

@@ -42,7 +42,7 @@ class WorstCaseGain:
         return float((self.upper - self.lower) / self.upper) if self.upper > 0 else 0.0
 
 
-def _gamma_at(M: np.ndarray, blocks: list[Block], nd: int, g_lo: float, g_hi: float, iters: int = 18) -> float:
+def _gamma_at(M: np.ndarray, blocks: list[Block], nd: int, g_lo: float, g_hi: float, iters: int = 16) -> float:
     """Smallest γ in [g_lo, g_hi] with μ upper bound of diag(I, I/γ) M ≤ 1 (bisection)."""
     x = None
 
@@ -51,7 +51,7 @@ def _gamma_at(M: np.ndarray, blocks: list[Block], nd: int, g_lo: float, g_hi: fl
         Mg = M.copy()
         Mg[nd:] /= g
         r = mu_upper(Mg, blocks, x0=x, maxiter=80)
-        if r.value > 1.0 and x is not None:  # the warm start can trap BFGS on a kink: once more from D = I, G = 0
+        if 1.0 < r.value < 1.2 and x is not None:  # a warm start can trap BFGS on a kink: once more from D = I, G = 0
             r2 = mu_upper(Mg, blocks, x0=None, maxiter=200)
             r = r2 if r2.value < r.value else r
         x = r.x
@@ -73,7 +73,7 @@ def worst_case_gain(unc: UncertainSystem, w: np.ndarray | None = None, vertices:
     nd = unc.n_delta
     nom = unc.close(np.zeros(len(unc.params)))
     g_nom, w_nom = hinf_norm(nom)
-    w = np.r_[0.0, np.logspace(-3, 3, 40)] if w is None else np.asarray(w, float)
+    w = np.r_[0.0, np.logspace(-2, 2.5, 25)] if w is None else np.asarray(w, float)  # the gains peak at 1-10 rad/s
     N = unc.N
     Ms = evaluate(N.A, N.B, N.C, N.D, 1j * w)
     nz, nw = N.ny - nd, N.nu - nd
