@@ -207,7 +207,7 @@ def cmd_attainable(args: argparse.Namespace) -> int:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    """Sect. 3–4.2: the four loops, full vs reduced order, analysed; artifacts written (DESIGN.md §4)."""
+    """Sect. 3–4.2: the four loops, full vs reduced order, analysed; artifacts written (docs/design.md)."""
     import time
 
     from .design.analysis import cascade_modes

@@ -1,4 +1,4 @@
-"""The paper's four designs (Sect. 3-4.2), the shipped artifacts and the whole-cascade check (DESIGN.md §4).
+"""The paper's four designs (Sect. 3-4.2), the shipped artifacts and the whole-cascade check (docs/design.md).
 
 Paper references: Sect. 3.2-3.3 (orders 1, 2, 3 vs full 3, 6, 9), Sect. 4.2 and Fig. 9 (thrust -3 dB at
 1.25 rad/s, ||S_d|| = 0.0180), Sect. 4.3 (closed-loop poles: real part below -0.65, damping above 0.7).
@@ -75,7 +75,7 @@ def test_every_loop_meets_the_modal_spec(shipped):
 
 
 def test_neglected_motor_lag_shows_where_it_bites(shipped):
-    # DESIGN.md §2: how much actuator lag the loops tolerate is a result; here the cascade stays stable up to
+    # how much actuator lag the loops tolerate is a result; here the cascade stays stable up to
     # at least 2.5 times the nominal motor time constant
     assert cascade_modes(V, shipped, lateral_mode="force_first", time_constants=np.full(6, 0.05)).stable
 

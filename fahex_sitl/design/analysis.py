@@ -1,9 +1,9 @@
-"""Analysis of a designed loop and of the whole cascade (paper Sect. 4.2; DESIGN.md §4).
+"""Analysis of a designed loop and of the whole cascade (paper Sect. 4.2; docs/design.md).
 
 Per loop (on its idealised design plant): the sensitivity functions of Fig. 9, closed-loop poles and damping,
 loop-at-a-time gain/phase margins at the plant input, and the −3 dB tracking bandwidth.
 
-Whole cascade: guidance around the *real* inner loops, with the first-order motors of DESIGN.md §2 and every
+Whole cascade: guidance around the *real* inner loops, with first-order motors (20 ms, the vehicle file) and every
 controller discretised at the control rate (ZOH on the plant, the controllers' own discrete matrices), linearised at
 hover — the check that the time-scale separation of Sect. 3.3 holds, which no single-loop analysis shows.
 """

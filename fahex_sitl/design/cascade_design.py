@@ -1,16 +1,17 @@
 """``fahex-sitl design``: the four loops of the paper, full order (Riccati reference) and reduced order
-(structured H∞), analysed, discretised and written as controller artifacts (DESIGN.md §4).
+(structured H∞), analysed, discretised and written as controller artifacts (docs/design.md).
 
 Criterion (stated once, used for both designs): γ = max over the four channels of Eq. (12) of their H∞ norms,
 on the same generalized plant P(s) of Eq. (11). The full-order controller minimises the joint norm ‖T_wz‖∞ (the
 classical problem); its γ is evaluated on this criterion. The reduced-order controller minimises the criterion
-directly (non-smooth, :func:`fahex_sitl.design.structured.hinfstruct`).
+directly (:func:`fahex_sitl.design.structured.hinfstruct`, epigraph SQP), one controller per independent axis when
+the loop file says ``decoupled``, with the loop file's hard pole regions on the nominal plant (with and without the
+rotor lag) and on the vertices and samples of its parameter box (multi-model).
 
 Secondary objective. The max-of-channels optimum is flat in the channels that are not active: the solver may stop
 with the disturbance channel d→z₁ at γ although a controller with the same γ rejects disturbances far better (the
 full-order controller makes it 10⁻⁵, the paper's thrust design 0.018). After the minimax, the d→z₁ channel is
-weighted ``refine_weight`` (10) times γ/‖T_d‖ and the problem re-solved from the optimum plus two random starts; a
-result is kept only if the unweighted criterion grows by less than ``refine_tol`` (0.5 %) and ‖T_d‖ drops by at
+weighted ``refine_weight`` (10) times γ/‖T_d‖ and the problem re-solved from the optimum; a result is kept only if the unweighted criterion grows by less than ``refine_tol`` (0.5 %) and ‖T_d‖ drops by at
 least 10 %. This is the lexicographic refinement that hard/soft goals give in MATLAB's systune.
 """
 
@@ -271,15 +272,22 @@ def loop_axes(loop: LoopDefinition, a: np.ndarray, b: np.ndarray) -> list | None
     return split_axes(loop, a, b, source=f"loop {loop.name}") if loop.controller.decoupled else None
 
 
+def full_order(loop: LoopDefinition, a: np.ndarray, b: np.ndarray):
+    """The full-order reference of a loop (:func:`hinfsyn_full` on its Eq. (11) plant)."""
+    gp = build_generalized_plant(loop, a, b, source=f"loop {loop.name}")
+    return hinfsyn_full(gp.P, gp.n_meas, gp.n_ctrl, channels=[gp.channels[c] for c in CHANNEL_NAMES])
+
+
 def design_loop(loop: LoopDefinition, a: np.ndarray, b: np.ndarray, *, vehicle: VehicleConfig | None = None,
-                progress=None, max_time: float | None = None, parts: list | None = None, **kw) -> LoopDesign:
+                progress=None, max_time: float | None = None, parts: list | None = None, full=None,
+                **kw) -> LoopDesign:
     """Design one loop: full-order reference, structured reduced-order controller (one per independent axis when
     ``controller.decoupled``), refinement, analysis. ``parts``: the axes' syntheses, if already done."""
     t0 = time.perf_counter()
     gp = build_generalized_plant(loop, a, b, source=f"loop {loop.name}")
     channels = [gp.channels[c] for c in CHANNEL_NAMES]  # the criterion: Eq. (12)
     extra = [gp.channels[c] for c in gp.channels if c not in CHANNEL_NAMES]
-    full = hinfsyn_full(gp.P, gp.n_meas, gp.n_ctrl, channels=channels)
+    full = full_order(loop, a, b) if full is None else full
     axes = loop_axes(loop, a, b)
     if parts is None:
         parts = [synthesise(ax.loop if axes else loop, a, b, vehicle=vehicle, max_time=max_time, **kw)
@@ -307,6 +315,8 @@ def design_loop(loop: LoopDefinition, a: np.ndarray, b: np.ndarray, *, vehicle: 
 
 def _synthesise_job(job):
     loop, a, b, vehicle, max_time = job
+    if vehicle == "full-order":
+        return full_order(loop, a, b)
     return synthesise(loop, a, b, vehicle=vehicle, max_time=max_time)
 
 
@@ -432,6 +442,8 @@ def design_cascade(vehicle: VehicleConfig, loops: dict[str, LoopDefinition] | No
             owner.append(name)
             if first is None:
                 first, first_job = sub, len(jobs) - 1
+    n_axes_jobs = len(jobs)
+    jobs += [(loops[name], a, b, "full-order", None) for name in LOOP_ORDER]  # the references, in the same pool
     workers = min(os.cpu_count() or 1, len(jobs)) if workers is None else max(1, int(workers))
     if bar is not None:
         bar.total = len(jobs)
@@ -444,14 +456,16 @@ def design_cascade(vehicle: VehicleConfig, loops: dict[str, LoopDefinition] | No
             for r in pool.imap(_synthesise_job, jobs):  # in job order, whatever finishes first
                 results.append(r)
                 if bar is not None:
-                    bar.set_postfix_str(r.name)
+                    bar.set_postfix_str(getattr(r, "name", "full-order references"))
                     bar.update()
     else:
         for j in jobs:
             results.append(_synthesise_job(j))
             if bar is not None:
-                bar.set_postfix_str(results[-1].name)
+                bar.set_postfix_str(getattr(results[-1], "name", "full-order references"))
                 bar.update()
+    fulls = dict(zip(LOOP_ORDER, results[n_axes_jobs:]))
+    results = results[:n_axes_jobs]
     parts, it = [], iter(results)
     for i, name in enumerate(owner):
         if i in mirrors:
@@ -463,7 +477,7 @@ def design_cascade(vehicle: VehicleConfig, loops: dict[str, LoopDefinition] | No
         else:
             parts.append(next(it))
     results = parts
-    return {name: design_loop(loops[name], a, b, vehicle=vehicle, progress=progress,
+    return {name: design_loop(loops[name], a, b, vehicle=vehicle, progress=progress, full=fulls[name],
                               parts=[r for r, o in zip(results, owner) if o == name]) for name in LOOP_ORDER}
 
 

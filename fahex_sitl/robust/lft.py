@@ -155,7 +155,7 @@ def _controller_maps(artifacts: dict, n_all: int, mass_model: float, g: float, l
             e[r, i] = s
         return e
 
-    # measured errors with zero references: position errors −x, rates +ẋ (DESIGN.md §4 signal order)
+    # measured errors with zero references: position errors −x, rates +ẋ (the signal order of control/artifact.py CASCADE_SIGNALS)
     e_maps = {"thrust": e_rows([(2, -1.0), (5, 1.0)]),
               "guidance": e_rows([(0, -1.0), (1, -1.0), (3, 1.0), (4, 1.0)]),
               "yaw": e_rows([(8, -1.0), (11, 1.0)])}

@@ -157,8 +157,9 @@ def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2
         out["flight_rs_1.1"] = _fly(v, unc, 1.1 * rs.worst_delta)
         step("flight at 1.1 x the critical delta")
     elif fly:
-        out["flights_skipped"] = ("the destabilising parameter combination lies beyond the physical range "
-                                  f"(a parameter at 1 {float(np.min(k * rs.worst_delta)):+.2f} of its nominal value)"
+        low = 1.0 + 1.1 * float(np.min(k * rs.worst_delta)) if rs.worst_delta is not None else 0.0
+        out["flights_skipped"] = ("the destabilising parameter combination lies beyond the physical range (at 1.1 x "
+                                  f"it, a parameter is {100 * low:.0f} % of its nominal value)"
                                   if rs.worst_delta is not None else "no destabilising combination found")
     out["_curves"] = {"rs_w": rs.sweep.s.imag, "rs_up": rs.sweep.upper, "rs_lo": rs.sweep.lower,
                       "md_s": md.sweep.s, "md_up": md.sweep.upper, "md_lo": md.sweep.lower,

@@ -68,7 +68,7 @@ design:
   bandwidth_definition: '|S| rises through -3 dB (Fig. 9 top left)'
   bandwidth_full_rad_s: 1.61500761151659
   bandwidth_t_rad_s: 3.483588147580281
-  seconds: 37.16504265200001
+  seconds: 28.71376106199932
   starts: 10
   seed: 1
   decoupled: true
@@ -79,12 +79,18 @@ design:
       gamma_spread: 6.326964746980237e-12
       starts_at_best: 5
       gamma_starts: [0.7616835679860311, 0.7616835679859488, 0.7616835679842409, 0.76168356798906, 0.761683567984679]
+      seconds_starts: [1.881, 2.348, 1.525, 1.528, 1.297]
+      iterations_starts: [47, 44, 46, 51, 46]
+      seconds: 15.087040481999793
     rollpitch[theta]:
       starts: 5
       gamma_best: 0.7909887640903555
       gamma_spread: 6.052412782057774e-07
       starts_at_best: 5
       gamma_starts: [0.7909892428294061, 0.7909887641459042, 0.7909887641393536, 0.7909887640903555, 0.7909887641443267]
+      seconds_starts: [1.472, 1.373, 1.267, 3.057, 1.47]
+      iterations_starts: [47, 41, 35, 82, 40]
+      seconds: 13.56456978299957
   refined_channels: [d->z1 x10, d->z1 x10]
   templates:
     We:

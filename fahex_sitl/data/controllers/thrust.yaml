@@ -55,7 +55,7 @@ design:
   bandwidth_definition: '|S| rises through -3 dB (Fig. 9 top left)'
   bandwidth_full_rad_s: 1.149241314716527
   bandwidth_t_rad_s: 1.5722053437965828
-  seconds: 25.665673283999695
+  seconds: 35.07361053300065
   starts: 5
   seed: 1
   decoupled: false
@@ -66,6 +66,9 @@ design:
       gamma_spread: 8.4307071257722e-10
       starts_at_best: 4
       gamma_starts: [0.6750940939177003, 0.6750940944867747, 0.6750940944864278, .inf, 0.6750940939176227]
+      seconds_starts: [1.386, 4.118, 2.422, 7.377, 1.912]
+      iterations_starts: [37, 69, 51, 109, 65]
+      seconds: 33.24983415099996
   refined_channels: [d->z1 x10]
   templates:
     We:

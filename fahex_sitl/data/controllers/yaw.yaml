@@ -55,7 +55,7 @@ design:
   bandwidth_definition: '|S| rises through -3 dB (Fig. 9 top left)'
   bandwidth_full_rad_s: 1.0452370196164873
   bandwidth_t_rad_s: 0.8632695501049801
-  seconds: 19.871173511999586
+  seconds: 19.014846813000077
   starts: 5
   seed: 1
   decoupled: false
@@ -66,6 +66,9 @@ design:
       gamma_spread: 1.1595309933361897e-05
       starts_at_best: 5
       gamma_starts: [0.5836547648419477, 0.5836547648423782, 0.5836615324998401, 0.5836547648425339, 0.5836547745098407]
+      seconds_starts: [1.185, 1.503, 8.727, 1.486, 2.343]
+      iterations_starts: [30, 64, 136, 41, 145]
+      seconds: 18.98465070600014
   refined_channels: [d->z1 x10]
   templates:
     We:
