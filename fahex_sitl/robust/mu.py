@@ -116,6 +116,20 @@ def _n_params(blocks: BlockStructure) -> int:
     return n
 
 
+def _log_mask(blocks: BlockStructure) -> np.ndarray:
+    """True at the parameters that are logarithms of D's diagonal (as laid out by :func:`_unpack`)."""
+    m = []
+    for b in blocks:
+        r = b.size
+        if b.kind == "full":
+            m.append(True)
+            continue
+        m += [True] * r + [False] * (r * (r - 1))
+        if b.kind == "real":
+            m += [False] * (r * r)
+    return np.array(m, bool)
+
+
 def _unpack(x: np.ndarray, blocks: BlockStructure, n: int):
     D = np.zeros((n, n), complex)
     G = np.zeros((n, n), complex)
@@ -216,9 +230,13 @@ def mu_upper(M: np.ndarray, blocks: BlockStructure, x0: np.ndarray | None = None
     Mh = Mn.conj().T
     best = {"lam": np.inf, "x": np.zeros(npar)}
 
+    # D's log-diagonal is kept within ±8 (BFGS cannot run off to a singular D; certificates need cond(D) <= 1e10),
+    # the other parameters within ±60
+    lim = np.where(_log_mask(blocks), 8.0, 60.0)
+
     def fun(x: np.ndarray):
-        if not np.all(np.abs(x) < 60.0):
-            return 1e6, -np.sign(x) * (np.abs(x) >= 60.0)
+        if not np.all(np.abs(x) < lim):
+            return 1e6, -np.sign(x) * (np.abs(x) >= lim)
         D, G, Ls = _unpack(x, blocks, n)
         H = Mh @ D @ Mn + 1j * (G @ Mn - Mh @ G)
         H = 0.5 * (H + H.conj().T)
@@ -230,17 +248,16 @@ def mu_upper(M: np.ndarray, blocks: BlockStructure, x0: np.ndarray | None = None
             return 1e6, np.zeros_like(x)
         lam = float(lam[0])
         v = vec[:, 0]
+        # a certificate is only as good as the generalized eigenproblem that computes it: with D close to singular
+        # (cond > 1e10) eigh(H, D) loses its digits and may "certify" any value (seen: bounds below a value that a
+        # vertex of the box attains). BFGS may pass through such points, but they never become the bound.
         if lam < best["lam"] or lam <= -1e-9:
-            # a certificate is only as good as the generalized eigenproblem that computes it: with D close to
-            # singular (cond > 1e10) eigh(H, D) loses all its digits and may "certify" any value (seen: bounds
-            # below a value that a vertex of the box attains). Such points are walls, never bounds.
             ev = np.linalg.eigvalsh(D)
-            if ev[0] <= _D_COND * ev[-1]:
-                return 1e6, -x
-        if lam < best["lam"]:
-            best["lam"], best["x"] = lam, x.copy()
-        if lam <= -1e-9:
-            raise _Certified
+            if ev[0] > _D_COND * ev[-1]:
+                if lam < best["lam"]:
+                    best["lam"], best["x"] = lam, x.copy()
+                if lam <= -1e-9:
+                    raise _Certified
         a = Mn @ v
         XD = np.outer(a, a.conj()) - lam * np.outer(v, v.conj())
         XG = 1j * (np.outer(a, v.conj()) - np.outer(v, a.conj()))
