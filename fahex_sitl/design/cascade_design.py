@@ -208,7 +208,7 @@ def robust_models(loop: LoopDefinition, vehicle: VehicleConfig | None) -> list[M
 
 
 def synthesise(loop: LoopDefinition, a: np.ndarray, b: np.ndarray, *, vehicle: VehicleConfig | None = None,
-               refine_tol: float = 0.005, refine_weight: float = 10.0, refine_rounds: int = 2,
+               refine_tol: float = 0.005, refine_weight: float = 10.0, refine_rounds: int = 1,
                max_time: float | None = None) -> AxisSynthesis:
     """Structured H∞ synthesis of one (undivided) loop: the reduced full-order controller and ``starts`` seeded
     random points, each descended to a local optimum; the best by value; then the secondary objective.
