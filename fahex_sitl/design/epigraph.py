@@ -362,14 +362,13 @@ def epigraph_descent(models: Sequence[tuple[object, bool, PoleRegion | None]], t
     if t0 is None:
         return EpigraphResult(np.asarray(theta0, float), np.inf, np.inf, np.inf, 0, "ill_posed")
     x[-1] = float(np.max(t0[0])) + 1e-3 if t0[0].size else 0.0
-    scale_fun = 1.0
 
     def fun(z):
-        return scale_fun * z[-1]
+        return z[-1]
 
     def fun_jac(z):
         g = np.zeros(npar + 1)
-        g[-1] = scale_fun
+        g[-1] = 1.0
         return g
 
     bad = 1e3  # a constraint value that tells SLSQP "far outside" where the loop is ill-posed
@@ -401,7 +400,7 @@ def epigraph_descent(models: Sequence[tuple[object, bool, PoleRegion | None]], t
         iters += int(res.nit)
         z = res.x if np.all(np.isfinite(res.x)) else x
         g, pm, pts = exact(z[:-1])
-        feasible = np.isfinite(g) and pm <= 1e-7 * (1.0 + abs(g))
+        feasible = np.isfinite(g) and pm <= 1e-7 * (1.0 + abs(g))  # SLSQP's constraint tolerance
         if feasible and (best is None or g < best[0]):
             best = (g, pm, z[:-1].copy(), float(np.exp(z[-1])))
         if not feasible:
@@ -411,7 +410,7 @@ def epigraph_descent(models: Sequence[tuple[object, bool, PoleRegion | None]], t
                     m.refine(pt, peak_band, keep=0.0)
                 cache.clear()
                 continue
-            status = "infeasible" if best is None else "converged"
+            status = "infeasible" if best is None else "left_region"  # the best feasible point is kept
             break
         if g <= np.exp(z[-1]) * (1.0 + grid_rtol):
             status = "converged"
