@@ -12,11 +12,14 @@ Links (PX4 SITL conventions, ``px4-rc.mavlink``; instance N shifts every port by
     silence), from one socket, so replies come from the port clients learnt. Each link has its own telemetry
     schedule and parameter stream.
 The loop
-    Poll every socket (non-blocking), handle what arrived at once, advance the closed loop by one chunk of 4–20 ms
-    of simulated time when the :class:`~.clock.Pacer` says it is due (``--speedup N``: N × wall clock, ArduPilot's
-    sleep-debt pacing; ``--speedup 0``: as fast as possible), run the autopilot, send what is due, then sleep in
-    ``select`` until the next chunk or telemetry message is due or a datagram arrives. All MAVLink timing is on the
-    wall clock (:class:`~.clock.BootClock`); physics rates never change.
+    Handle what arrived on the sockets, advance the closed loop by one compiled call of up to 4–20 ms of simulated
+    time when the :class:`~.clock.Pacer` says it is due (``--speedup N``: N × wall clock, ArduPilot's sleep-debt
+    pacing; ``--speedup 0``: as fast as possible), run the autopilot's Python logic at :data:`AUTOPILOT_HZ` of
+    simulated time (and at least every 20 ms of wall time), run the protocol timers and encode the telemetry that
+    is due, then sleep in ``select`` until the next chunk or telemetry message is due or a datagram arrives. While
+    the loop has no time to sleep (as fast as possible, or behind), the sockets are checked with one ``select``
+    every 0.5 ms of wall time and the protocol timers run every 1 ms, rather than at every call. All MAVLink timing
+    is on the wall clock (:class:`~.clock.BootClock`); physics rates never change.
 Robustness
     A datagram is parsed on its own (MAVLink over UDP carries whole frames: a partial frame at its end is dropped
     rather than allowed to swallow the next datagram); bad CRCs, garbage and unknown message ids are counted and
@@ -65,6 +68,10 @@ API_LOCAL_BASE, API_REMOTE_BASE = 14580, 14540
 MAX_PEERS = 8
 PEER_TIMEOUT_S = 120.0
 _MAX_SLEEP_S = 0.02
+AUTOPILOT_HZ = 50.0     # simulated-time rate of the autopilot's Python logic (mission, modes, failsafes, battery)
+_AP_WALL_S = 0.02       # ... and at least this often on the wall clock (speed-ups below 1)
+_POLL_S = 0.0005        # wall seconds between two socket polls while the loop runs without sleeping
+_TIMERS_S = 0.001       # wall seconds between two runs of the protocol timers when nothing else is due
 _RERUN_PERIOD_S = 0.04  # wall seconds between live rerun frames (25 Hz)
 
 
@@ -288,6 +295,8 @@ class SitlDaemon:
     """The vehicle process: build with a :class:`DaemonConfig`, then :meth:`run` until stopped."""
 
     def __init__(self, cfg: DaemonConfig, clock: BootClock | None = None):
+        self._created = time.perf_counter()
+        self._startup_s = math.nan   # construction to "ready" (wall s), set by run()
         import numpy as np
 
         from ..control.artifact import load_cascade
@@ -377,8 +386,17 @@ class SitlDaemon:
             self._errors_shown += 1
             print(f"fahex-sitl: error: {text}", file=sys.stderr, flush=True)
 
-    def _poll(self, now: float) -> None:
-        for ln in self.links:
+    @staticmethod
+    def _ready(socks: list, timeout: float) -> list:
+        """The sockets with datagrams waiting, after at most ``timeout`` seconds (one ``select`` for every link)."""
+        try:
+            return select.select(socks, [], [], timeout)[0]
+        except InterruptedError:
+            return []
+
+    def _poll(self, now: float, links: list | None = None) -> None:
+        """Receive and handle what is waiting on ``links`` (default: every link)."""
+        for ln in self.links if links is None else links:
             for _addr, data in ln.receive(now):
                 self.counters["rx_datagrams"] += 1
                 for msg in ln.parse(data):
@@ -446,12 +464,21 @@ class SitlDaemon:
         clock = self.clock
         loop, ap, mav = self.loop, self.autopilot, self.mav
         start_wall = clock.now()
+        self._startup_s = time.perf_counter() - self._created
         deadline = start_wall + cfg.duration_s if cfg.duration_s is not None else math.inf
         speed = "as fast as possible" if self.pacer.as_fast_as_possible else f"{self.pacer.speedup:g}x"
         self.log(f"sysid {cfg.sysid}, {speed}, controllers: {self.controller_source}; {self.describe_links()}")
         self.log("ready")
         socks = [ln.sock for ln in self.links]
+        by_sock = {ln.sock: ln for ln in self.links}
         recorder, last_frame = self._recorder(), -math.inf
+        ap_period = 1.0 / AUTOPILOT_HZ
+        next_ap, last_ap_wall = loop.t, -math.inf   # the autopilot's next update (sim time), its last (wall)
+        next_poll = next_mav = -math.inf            # wall times of the next socket poll and protocol-timer run
+        ready: list = socks
+        tlog_written = 0
+        pc = time.perf_counter   # where the wall time goes (summary "time_*_s"; a few clock reads per iteration)
+        spent = dict.fromkeys(("physics", "autopilot", "mavlink_in", "mavlink_out", "sleep"), 0.0)
         try:
             while self._stop is None:
                 now = clock.now()
@@ -461,7 +488,15 @@ class SitlDaemon:
                 if cfg.sim_duration_s is not None and loop.t >= cfg.sim_duration_s - 0.5 * loop.dt:
                     self._stop = "sim_duration"
                     break
-                self._poll(now)
+                t0 = pc()
+                if ready is None and now >= next_poll:
+                    ready = self._ready(socks, 0.0)
+                if ready is not None:
+                    if ready:
+                        self._poll(now, [by_sock[s] for s in ready])
+                        next_mav = -math.inf   # answers and their consequences go out in this iteration
+                    ready, next_poll = None, now + _POLL_S
+                    spent["mavlink_in"] += pc() - t0
                 sp = float(self.params["SIM_SPEEDUP"])
                 if sp != self.pacer.speedup:
                     self.pacer.speedup = sp
@@ -471,28 +506,46 @@ class SitlDaemon:
                 try:
                     events = []
                     if self.pacer.wait(loop.t, now) <= 0.0:
-                        loop.advance_ticks(self.chunk)
+                        # one compiled call up to the chunk's end or the autopilot's next update, whichever is first
+                        n = min(self.chunk, max(1, int(round((next_ap - loop.t) / loop.dt))))
+                        t0 = pc()
+                        loop.advance_ticks(n)
+                        t1 = pc()
+                        spent["physics"] += t1 - t0
                         if loop.diverged:
                             self._stop = "diverged"
-                        events = ap.update(loop.t, now)
-                        if recorder is not None and now - last_frame >= _RERUN_PERIOD_S:
-                            recorder.log_state(loop.t, loop.y, ref_pos=loop.out[O_REF_POS:O_REF_POS + 3])
-                            last_frame = now
-                    outs = mav.tick(now, events)
+                        if loop.t >= next_ap - 0.5 * loop.dt or now - last_ap_wall >= _AP_WALL_S:
+                            events = ap.update(loop.t, now)
+                            spent["autopilot"] += pc() - t1
+                            next_ap = max(next_ap + ap_period, loop.t + 0.5 * loop.dt)
+                            last_ap_wall = now
+                            if recorder is not None and now - last_frame >= _RERUN_PERIOD_S:
+                                recorder.log_state(loop.t, loop.y, ref_pos=loop.out[O_REF_POS:O_REF_POS + 3])
+                                last_frame = now
+                    t0 = pc()
+                    if events or now >= next_mav:
+                        outs = mav.tick(now, events)
+                        next_mav = min(now + _TIMERS_S, mav.next_due())
+                    else:
+                        outs = []
                 except Exception:  # noqa: BLE001 - a bug in one update must not take the vehicle down
                     self.counters["loop_errors"] += 1
                     self._show_error(f"in the vehicle loop:\n{traceback.format_exc()}")
                     outs = []
-                self._dispatch(outs, now)
-                if self.tlog is not None:
+                if outs:
+                    self._dispatch(outs, now)
+                spent["mavlink_out"] += pc() - t0
+                if self.tlog is not None and self.tlog.packets != tlog_written:
                     self.tlog.flush()
+                    tlog_written = self.tlog.packets
                 now = clock.now()
-                wait = min(self.pacer.wait(loop.t, now), mav.next_due() - now, _MAX_SLEEP_S)
+                wait = self.pacer.wait(loop.t, now)
                 if wait > 0.0:
-                    try:
-                        select.select(socks, [], [], wait)
-                    except InterruptedError:
-                        pass
+                    wait = min(wait, mav.next_due() - now, _MAX_SLEEP_S)
+                if wait > 0.0:
+                    t0 = pc()
+                    ready = self._ready(socks, wait)   # sleeps until a datagram arrives or the wait is over
+                    spent["sleep"] += pc() - t0
         finally:
             wall = clock.now() - start_wall
             reason = self._stop or "error"
@@ -505,6 +558,9 @@ class SitlDaemon:
                         counters[k] = counters.get(k, 0) + v
             counters.update({f"mav_{k}": v for k, v in mav.counters.items()})
             counters["pacer_overruns"] = self.pacer.overruns
+            counters.update({f"time_{k}_s": v for k, v in spent.items()})
+            counters["time_other_s"] = max(0.0, wall - sum(spent.values()))
+            counters["startup_s"] = self._startup_s
             summary = RunSummary(reason, float(loop.t), wall, counters)
             if self.tlog is not None:
                 self.tlog.close()

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..allocation.wls import DEFAULT_GAMMA, DEFAULT_MAX_ITER, DEFAULT_PRIORITY, make_workspace, priority_weights
+from ..allocation.wls import (DEFAULT_GAMMA, DEFAULT_MAX_ITER, DEFAULT_PRIORITY, WlsWorkspace, make_workspace,
+                              priority_weights)
 from ..control import layout as CL
 from ..control.artifact import ControllerArtifact, load_cascade
 from ..control.cascade import cascade_tick, pack_controller
@@ -64,7 +65,8 @@ def run_ticks(n: int, t: float, y: np.ndarray, p: np.ndarray, h: float, steps: i
               cmd: np.ndarray, cst: np.ndarray, mass: float, g: float,
               thr: np.ndarray, gui: np.ndarray, rp: np.ndarray, yw: np.ndarray,
               M: np.ndarray, lb: np.ndarray, ub: np.ndarray, wv: np.ndarray, wu: np.ndarray, gamma: float,
-              kt_eff: np.ndarray, wset: np.ndarray, ws, max_iter: int,
+              kt_eff: np.ndarray, wset: np.ndarray, ws_a: np.ndarray, ws_b: np.ndarray, ws_d: np.ndarray,
+              ws_r: np.ndarray, ws_rhs: np.ndarray, ws_p: np.ndarray, max_iter: int,
               work: np.ndarray, diag: np.ndarray, meas: np.ndarray, scratch: np.ndarray, out: np.ndarray,
               d: np.ndarray, gust: np.ndarray, log: np.ndarray, log_row: int, stats: np.ndarray,
               faults: np.ndarray, held: np.ndarray) -> float:
@@ -76,7 +78,10 @@ def run_ticks(n: int, t: float, y: np.ndarray, p: np.ndarray, h: float, steps: i
     ``faults`` (4,) is the state of the four measurement groups (position, velocity, attitude, rates): 0 healthy,
     1 stuck (the last healthy value, kept in ``held`` (12,)), 2 garbage (uniform nonsense of ±10 units), 3 stuck
     in x and y only (a lost GPS: the altitude still comes from the barometer).
+    The allocation workspace comes as its six arrays (``ws_*``, :class:`~fahex_sitl.allocation.wls.WlsWorkspace`
+    order) and is reassembled here: typing a named tuple argument costs the caller several µs per call.
     """
+    ws = WlsWorkspace(ws_a, ws_b, ws_d, ws_r, ws_rhs, ws_p)
     dt = h * steps
     for k in range(n):
         # wind: mean + gusts + turbulence, held over the tick
@@ -277,7 +282,7 @@ class ClosedLoop:
         self._held = np.zeros(N_MEAS)
         self.log = np.zeros((log_capacity, N_LOG))
         self.log_rows = 0
-        self._zero_noise = np.zeros((0, N_MEAS))
+        self._noise_row = self.NOISE_BLOCK   # drawn at the first tick
 
     # ---- configuration -------------------------------------------------------------------------------------------
     def _apply_health(self) -> None:
@@ -305,6 +310,8 @@ class ClosedLoop:
         self.wind_mean = wind.mean_ned()
         self.gusts = np.array([[g.t_start, g.duration, *g.amplitude] for g in wind.gusts], dtype=float).reshape(-1, 5)
         self.turb = np.zeros(3)
+        if wind.turbulence > 0 and hasattr(self, "_turb_noise") and not self._turb_noise.any():
+            self._noise_row = self.NOISE_BLOCK   # turbulence switched on: draw it from the next tick
 
     def add_disturbance(self, t_start: float, t_end: float, kind: int, axis: int, value: float) -> None:
         """A force (NED, N; ``kind=DIST_FORCE``) or torque (body, N m; ``DIST_TORQUE``) on ``axis`` over
@@ -353,28 +360,46 @@ class ClosedLoop:
             self.cmd[CL.C_VMAX_H] = horizontal
 
     # ---- running -------------------------------------------------------------------------------------------------------
+    #: Ticks of sensor noise and turbulence drawn from the generator at once. Each tick consumes one row whatever the
+    #: size of the calls, so the noise sequence (hence a seeded run) does not depend on how a run is cut into calls,
+    #: and a short call (the SITL advances 20 ms at a time) does not pay a generator call of its own.
+    NOISE_BLOCK = 512
+
+    def _refill_noise(self) -> None:
+        b = self.NOISE_BLOCK
+        self._sens = self.rng.standard_normal((b, N_MEAS)) if self.sigma.any() else np.zeros((b, N_MEAS))
+        self._turb_noise = self.rng.standard_normal((b, 3)) if self.wind.turbulence > 0 else np.zeros((b, 3))
+        self._noise_row = 0
+
     def advance_ticks(self, n: int) -> None:
         """Run ``n`` control ticks."""
+        n = int(n)
         if n <= 0:
             return
-        if self.sigma.any():
-            sens = self.rng.standard_normal((n, N_MEAS))
-        else:
-            sens = np.zeros((n, N_MEAS))
-        turb = self.rng.standard_normal((n, 3)) if self.wind.turbulence > 0 else np.zeros((n, 3))
         log = self.log
         if log.shape[0] and self.log_rows + n > log.shape[0]:
             grow = max(n, log.shape[0])
             self.log = log = np.vstack([log, np.zeros((grow, N_LOG))])
         o = self.options
-        self.t = run_ticks(n, self.t, self.y, self.p, self.h, self.steps, self.base, self.table, self.gusts,
-                           self.wind_mean, self.turb, self.wind.turbulence, self.wind.turbulence_time, turb,
-                           sens, self.sigma, self.cmd, self.cst, self.vehicle.mass, self.vehicle.gravity,
-                           *self.packs, self.M, self.lb_eff, self.ub_eff, self.wv, self.wu, o.gamma, self.kt_eff,
-                           self.wset, self.ws, o.max_iter, self.work, self.diag, self.meas, self.scratch, self.out,
-                           self.d, self.gust, log, self.log_rows, self.stats, self.faults, self._held)
-        if log.shape[0]:
-            self.log_rows += n
+        while n > 0:
+            i = self._noise_row
+            if i >= self.NOISE_BLOCK:
+                self._refill_noise()
+                i = 0
+            k = min(n, self.NOISE_BLOCK - i)
+            self.t = run_ticks(k, self.t, self.y, self.p, self.h, self.steps, self.base, self.table, self.gusts,
+                               self.wind_mean, self.turb, self.wind.turbulence, self.wind.turbulence_time,
+                               self._turb_noise[i:i + k], self._sens[i:i + k], self.sigma, self.cmd, self.cst,
+                               self.vehicle.mass, self.vehicle.gravity, *self.packs, self.M, self.lb_eff,
+                               self.ub_eff, self.wv, self.wu, o.gamma, self.kt_eff, self.wset, *self.ws, o.max_iter,
+                               self.work, self.diag, self.meas, self.scratch, self.out, self.d, self.gust, log,
+                               self.log_rows, self.stats, self.faults, self._held)
+            self._noise_row = i + k
+            n -= k
+            if log.shape[0]:
+                self.log_rows += k
+            if self.stats[5]:   # diverged: the rest would not run either
+                break
 
     def advance(self, seconds: float) -> None:
         """Run for ``seconds`` of simulated time (rounded to whole control ticks)."""

@@ -138,6 +138,8 @@ class Geofence:
     def breached_ned(self, ned, home_ned=None, *, max_hor_m: float = 0.0, max_ver_m: float = 0.0) -> str | None:
         """Reason of the breach at NED position ``ned`` (m), or None. ``home_ned`` is the reference of the limits
         (default: the frame origin)."""
+        if max_hor_m <= 0.0 and max_ver_m <= 0.0 and not self.polygons and not self.circles:
+            return None   # nothing to check (the common case, at every autopilot update)
         n, e = float(ned[0]), float(ned[1])
         home = np.zeros(3) if home_ned is None else np.asarray(home_ned, dtype=float)
         incl = [z for z in self.zones if z.inclusion]

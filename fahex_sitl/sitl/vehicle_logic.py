@@ -76,7 +76,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import Union
+from typing import NamedTuple, Union
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -248,9 +248,9 @@ class LandedChanged:
 Event = Union[StatusText, ItemReached, CurrentItem, ModeChanged, ArmedChanged, HomeChanged, LandedChanged]
 
 
-@dataclass(frozen=True)
-class VehicleState:
-    """What the autopilot knows of the vehicle at one instant (perfect state estimate).
+class VehicleState(NamedTuple):
+    """What the autopilot knows of the vehicle at one instant (perfect state estimate; a named tuple, since one is
+    built at every autopilot update).
 
     Attributes
     ----------
@@ -315,10 +315,10 @@ class Battery:
         v_oc = self.cells * (3.5 + 0.7 * self.remaining)
         return max(0.0, v_oc - self.r_internal * self.current_a)
 
-    def update(self, dt: float, rotor_thrust: np.ndarray) -> None:
-        """Draw for ``dt`` seconds (simulated) at the given rotor thrusts (N)."""
-        f = np.maximum(np.asarray(rotor_thrust, dtype=float), 0.0)
-        power = float(np.sum(f ** 1.5)) * self._k + self.avionics_w
+    def update(self, dt: float, rotor_thrust) -> None:
+        """Draw for ``dt`` seconds (simulated) at the given rotor thrusts (N; a list is fastest: this runs at every
+        autopilot update, where numpy costs more than the sum of six numbers)."""
+        power = sum(f ** 1.5 for f in rotor_thrust if f > 0.0) * self._k + self.avionics_w
         v = max(self.cells * 3.0, self.cells * (3.5 + 0.7 * self.remaining))
         self.current_a = power / v
         self.consumed_mah += self.current_a * dt / 3.6
@@ -429,11 +429,11 @@ class Autopilot:
         return self.loop.armed
 
     def _sense(self) -> VehicleState:
-        y = self.loop.y
-        qw, qx, qy, qz = (float(v) for v in y[L.QUAT])
+        y = self.loop.y.copy()   # one copy; the arrays of the snapshot are views of it
+        qw, qx, qy, qz = y[L.QUAT].tolist()
         roll, pitch, yaw = quat_to_euler(qw, qx, qy, qz)
-        return VehicleState(float(self.loop.t), y[L.POS].copy(), y[L.VEL].copy(), (qw, qx, qy, qz), roll, pitch,
-                            yaw, y[L.OMEGA].copy(), y[L.ROTOR].copy(), self.loop.out[CL.O_F:CL.O_F + 6].copy(),
+        return VehicleState(float(self.loop.t), y[L.POS], y[L.VEL], (qw, qx, qy, qz), roll, pitch,
+                            yaw, y[L.OMEGA], y[L.ROTOR], self.loop.out[CL.O_F:CL.O_F + 6].copy(),
                             bool(self.loop.stats[4]))
 
     def drain_events(self) -> list[Event]:
@@ -990,7 +990,7 @@ class Autopilot:
         if ph != "items" or run is None:
             return
         if run.phase == "travel":
-            dh = float(np.linalg.norm(st.pos_ned[:2] - run.target[:2]))
+            dh = math.hypot(float(st.pos_ned[0] - run.target[0]), float(st.pos_ned[1] - run.target[1]))
             dz = abs(float(st.pos_ned[2] - run.target[2]))
             yaw_ok = run.yaw is None or abs(_wrap(st.yaw - run.yaw)) < YAW_ACCEPT_RAD
             if run.command == M.MAV_CMD_NAV_DELAY:
@@ -1304,10 +1304,7 @@ class Autopilot:
         self._wall = wall
         self._apply_params()
         self.state = st = self._sense()
-        if self.armed:
-            self.battery.update(dt, st.rotor_thrust)
-        else:
-            self.battery.update(dt, np.zeros(6))
+        self.battery.update(dt, st.rotor_thrust.tolist() if self.armed else ())
         self._battery_failsafe()
         self._update_landed(st)
         mode = self.mode
