@@ -178,10 +178,20 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
     return loads_yaml(cls, read_text(path), str(path))
 
 
+#: PyYAML's safe loader, on libyaml when PyYAML was built with it (about 10× faster: every SITL start reads the
+#: vehicle and four controller files), else the pure-Python one. Both build the same plain data.
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def safe_load(text: str) -> Any:
+    """``yaml.safe_load`` on :data:`SAFE_LOADER`."""
+    return yaml.load(text, Loader=SAFE_LOADER)  # noqa: S506 - a safe loader
+
+
 def parse_yaml(text: str, source: str = "<string>") -> Any:
     """YAML ``text`` as plain data; a syntax error or an empty document is a one-line :class:`ConfigError`."""
     try:
-        data = yaml.safe_load(text)
+        data = safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""

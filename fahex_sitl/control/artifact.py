@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ..config import ConfigError
+from ..config import ConfigError, safe_load
 
 __all__ = ["CASCADE_SIGNALS", "ControllerArtifact", "load_controller", "load_cascade", "dump_controller",
            "CONTROLLERS_DIR", "FORMAT", "VERSION"]
@@ -121,7 +121,7 @@ def load_controller(path: str | Path, *, loop: str | None = None, vehicle_hash: 
     """
     source = str(path)
     try:
-        raw = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+        raw = safe_load(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(source, "", "file not found") from None
     except yaml.YAMLError as exc:
