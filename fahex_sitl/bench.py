@@ -1,26 +1,37 @@
-"""Benchmarks behind ``fahex-sitl bench``: figures printed, never asserted on wall-clock time in tests."""
+"""Benchmarks behind ``fahex-sitl bench``: figures printed, never asserted on wall-clock time in tests.
+
+Every figure is the median of several runs (:data:`RUNS`, at least 5) and comes with the smallest and largest run
+beside it, as ``NAME`` (median), ``NAME_min`` and ``NAME_max``: on a machine shared with other jobs one run may
+be twice as slow as the next, and the spread says how far to trust the median.
+"""
 
 from __future__ import annotations
 
+import statistics
 import time
 
 import numpy as np
 
-__all__ = ["bench_rk4", "run_benchmarks"]
+__all__ = ["RUNS", "spread", "bench_rk4", "bench_closed_loop", "closed_loop_rtf", "run_benchmarks"]
+
+RUNS = 5
 
 
-def _best_of(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+def spread(name: str, values) -> dict:
+    """``{name: median, name_min: min, name_max: max}`` of the runs ``values``."""
+    v = [float(x) for x in values]
+    return {name: statistics.median(v), f"{name}_min": min(v), f"{name}_max": max(v)}
 
 
-def bench_rk4(payload: bool = False, steps: int = 200_000, repeats: int = 5) -> dict:
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def bench_rk4(payload: bool = False, steps: int = 200_000, runs: int = RUNS) -> dict:
     """Microseconds per RK4 step of the vehicle with its six motors (rotor-speed input), compiled loop and per call
-    from Python. Reports the best of ``repeats`` runs (the least disturbed by the other core's load)."""
+    from Python; ``runs`` runs each."""
     from .model import layout as L
     from .model.dynamics import new_workspace, rk4_step, rk4_steps
     from .model.params import hover_state, pack_params
@@ -33,15 +44,16 @@ def bench_rk4(payload: bool = False, steps: int = 200_000, repeats: int = 5) -> 
     d = np.zeros(L.N_DIST)
     work, diag = new_workspace()
     rk4_steps(0.0, y, u, d, p, 0, 1e-3, 10, work, diag)  # compile / load cache
-    loop = _best_of(lambda: rk4_steps(0.0, y, u, d, p, 0, 1e-3, steps, work, diag), repeats) / steps
+    loop = [_timed(lambda: rk4_steps(0.0, y, u, d, p, 0, 1e-3, steps, work, diag)) / steps * 1e6
+            for _ in range(runs)]
     n_calls = steps // 10
 
     def calls():
         for _ in range(n_calls):
             rk4_step(0.0, y, u, d, p, 0, 1e-3, work, diag)
 
-    call = _best_of(calls, repeats) / n_calls
-    return {"rk4_us_per_step": loop * 1e6, "rk4_us_per_python_call": call * 1e6}
+    call = [_timed(calls) / n_calls * 1e6 for _ in range(runs)]
+    return {**spread("rk4_us_per_step", loop), **spread("rk4_us_per_python_call", call)}
 
 
 def bench_design() -> dict:
@@ -57,15 +69,37 @@ def bench_design() -> dict:
     return out
 
 
+def closed_loop_rtf(seconds: float = 120.0, payload: bool = False) -> float:
+    """Real-time factor of one closed-loop run (1 kHz physics, 500 Hz cascade + allocation), shipped controllers,
+    hovering with a small disturbance (and the winched cable payload with ``payload``)."""
+    from .model.params import WinchProfile, hover_state
+    from .model.vehicle import default_vehicle
+    from .sitl.engine import DIST_FORCE, ClosedLoop
+
+    v = default_vehicle()
+    loop = ClosedLoop(v, state=hover_state(v, (0.0, 0.0, -5.0)), payload=payload,
+                      winch=WinchProfile(0.1, 3.0, 1.0, seconds / 2))
+    loop.add_disturbance(1.0, 3.0, DIST_FORCE, 1, 0.5)
+    loop.arm()
+    loop.advance(0.1)  # compile / load cache
+    return seconds / _timed(lambda: loop.advance(seconds))
+
+
+def bench_closed_loop(seconds: float = 120.0, runs: int = RUNS) -> dict:
+    """``rtf`` and ``rtf_payload``: :func:`closed_loop_rtf` without and with the payload, ``runs`` runs each."""
+    out = {}
+    for label, payload in (("rtf", False), ("rtf_payload", True)):
+        out.update(spread(label, [closed_loop_rtf(seconds, payload) for _ in range(runs)]))
+    return out
+
+
 def run_benchmarks(quick: bool = False, design: bool = False, sitl: bool = True) -> dict:
     """All benchmark figures as one flat mapping."""
     steps = 20_000 if quick else 200_000
-    out = {}
-    r = bench_rk4(payload=False, steps=steps)
-    out["rk4_us_per_step"] = r["rk4_us_per_step"]
-    out["rk4_us_per_python_call"] = r["rk4_us_per_python_call"]
+    out: dict = {"runs": RUNS}
+    out.update(bench_rk4(payload=False, steps=steps))
     r = bench_rk4(payload=True, steps=steps)
-    out["rk4_payload_us_per_step"] = r["rk4_us_per_step"]
+    out.update({k.replace("rk4_", "rk4_payload_"): v for k, v in r.items() if k.startswith("rk4_us_per_step")})
     out.update(bench_closed_loop(seconds=20.0 if quick else 120.0))
     if sitl:
         from .bench_sitl import run_sitl_benchmarks
@@ -73,28 +107,4 @@ def run_benchmarks(quick: bool = False, design: bool = False, sitl: bool = True)
         out.update(run_sitl_benchmarks(quick=quick))
     if design:
         out.update(bench_design())
-    return out
-
-
-def bench_closed_loop(seconds: float = 120.0) -> dict:
-    """Real-time factor of the closed loop (1 kHz physics, 500 Hz cascade + allocation), shipped controllers,
-    hovering with small disturbances, without and with the cable payload; best of three runs."""
-    from .model.params import WinchProfile, hover_state
-    from .model.vehicle import default_vehicle
-    from .sitl.engine import DIST_FORCE, ClosedLoop
-
-    v = default_vehicle()
-    out = {}
-    for label, payload in (("rtf", False), ("rtf_payload", True)):
-        best = 0.0
-        for _ in range(3):
-            loop = ClosedLoop(v, state=hover_state(v, (0.0, 0.0, -5.0)), payload=payload,
-                              winch=WinchProfile(0.1, 3.0, 1.0, seconds / 2))
-            loop.add_disturbance(1.0, 3.0, DIST_FORCE, 1, 0.5)
-            loop.arm()
-            loop.advance(0.1)  # compile / load cache
-            t0 = time.perf_counter()
-            loop.advance(seconds)
-            best = max(best, seconds / (time.perf_counter() - t0))
-        out[label] = best
     return out
