@@ -1,4 +1,28 @@
 import os
 
+import pytest
+
 os.environ.setdefault("MAVLINK20", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+#: Module-scoped fixtures that cost minutes (``fahex-sitl design`` run afresh; the μ-analysis cascade): the tests
+#: that use one run on one pytest-xdist worker (``--dist loadgroup``), so the fixture is built once, not per worker.
+_SHARED_FIXTURES = ("redesign", "cascade")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        for name in _SHARED_FIXTURES:
+            if name in item.fixturenames:
+                item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}.{name}"))
+
+
+def pytest_sessionstart(session):
+    """With pytest-xdist, compile (or load) the closed loop once in the controller before the workers start: they
+    then load it from numba's cache in a second instead of each compiling it (about a minute of CPU each in a fresh
+    clone)."""
+    config = session.config
+    if not hasattr(config, "workerinput") and config.getoption("numprocesses", default=None):
+        from sitl_helpers import warm_numba_cache
+
+        warm_numba_cache()

@@ -68,7 +68,11 @@ def udp_port_free(port: int) -> bool:
 
 
 def free_instance(lo: int = 20, hi: int = 200) -> int:
-    """An ``--instance`` whose PX4 ports (18570+N, 14580+N, 14540+N, 14550) are free."""
+    """An ``--instance`` whose PX4 ports (18570+N, 14580+N, 14540+N, 14550) are free. Each pytest-xdist worker
+    searches its own range, so two workers never pick the same instance before either SITL has bound it."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    k = int(worker[2:]) if worker[2:].isdigit() else 0
+    lo = lo + 20 * k
     for n in range(lo, hi):
         if all(udp_port_free(p) for p in (18570 + n, 14580 + n, 14540 + n)):
             return n

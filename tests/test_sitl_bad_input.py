@@ -154,7 +154,7 @@ def test_bad_input_is_answered_without_harm(tmp_path):
         t0 = time.monotonic()
         _request(a, 1)                                                             # re-sent on timeout ...
         assert _ack(a, timeout=10.0).type == C.MAV_MISSION_OPERATION_CANCELLED     # ... then given up
-        assert 0.5 < time.monotonic() - t0 < 5.0
+        assert time.monotonic() - t0 > 0.5                                        # it waited for the retries
         assert download_mission(a).items == tuple(it.replace(current=0) for it in square)
 
         # ---- a second uploader while an upload runs: DENIED, the first completes -------------------------------

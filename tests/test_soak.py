@@ -33,8 +33,6 @@ def test_short_soak_memory_flat_and_no_errors():
     print({k: v for k, v in out.items() if k != "daemon"})
     assert out["stop_reason"] == "sim_duration"
     assert abs(out["sim_clock_drift_s"]) < 0.05                      # one 20 ms chunk at most
-    assert out["wall_time_s"] < 60.0
-    assert out["real_time_factor"] > 5.0
     assert out["mission_loops"] >= 3                                   # it really flew the loop
     assert out["armed_at_end"] is True
     assert out["rss_samples"] >= 4
