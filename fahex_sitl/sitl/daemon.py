@@ -463,6 +463,7 @@ class SitlDaemon:
         cfg = self.cfg
         clock = self.clock
         loop, ap, mav = self.loop, self.autopilot, self.mav
+        recorder, last_frame = self._recorder(), -math.inf   # before "ready": importing rerun takes seconds
         start_wall = clock.now()
         self._startup_s = time.perf_counter() - self._created
         deadline = start_wall + cfg.duration_s if cfg.duration_s is not None else math.inf
@@ -471,7 +472,6 @@ class SitlDaemon:
         self.log("ready")
         socks = [ln.sock for ln in self.links]
         by_sock = {ln.sock: ln for ln in self.links}
-        recorder, last_frame = self._recorder(), -math.inf
         ap_period = 1.0 / AUTOPILOT_HZ
         next_ap, last_ap_wall = loop.t, -math.inf   # the autopilot's next update (sim time), its last (wall)
         next_poll = next_mav = -math.inf            # wall times of the next socket poll and protocol-timer run
