@@ -402,7 +402,7 @@ def _fly_at_1x(n: int, window_s: float) -> dict:
             "worst_rtf": min(st.get("real_time_factor", 0.0) for st in stats)}
 
 
-def bench_vehicles_at_1x(window_s: float = 10.0, max_n: int = 64) -> dict:
+def bench_vehicles_at_1x(window_s: float = 5.0, max_n: int = 32) -> dict:
     """The largest number of vehicles flown at 1× together (1, 2, 4, … until one does not keep up, then one step
     between the last two), with the CPU one vehicle takes (fraction of a core; median over the vehicles of the
     largest fleet that kept up, with min and max)."""
@@ -438,7 +438,7 @@ def run_sitl_benchmarks(quick: bool = False) -> dict:
     out.update(bench_telemetry_rates(1.0, window))
     out.update(bench_telemetry_rates(10.0, window))
     out.update(bench_real_time_factor(4.0 if quick else 10.0))
-    out.update(bench_vehicles_at_1x(3.0 if quick else 10.0, max_n=4 if quick else 64))
+    out.update(bench_vehicles_at_1x(3.0 if quick else 5.0, max_n=4 if quick else 32))
     return out
 
 
