@@ -241,4 +241,7 @@ def test_progress_callback_and_time_budget() -> None:
                    options=SolverOptions(max_time=0.05))
     assert 1 <= r.n_starts <= 3 and len(seen) == r.n_starts
     assert [s.index for s in seen] == list(range(r.n_starts))
-    assert r.seconds < 2.0
+    # the budget is checked between starts: a start after the first begins only while time is left, i.e. the
+    # starts before it took less than the budget (behaviour, not the machine's speed)
+    for i in range(1, r.n_starts):
+        assert sum(x.seconds for x in seen[:i]) < 0.05

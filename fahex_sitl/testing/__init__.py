@@ -130,6 +130,7 @@ class Sitl:
         self.returncode: int | None = None
         self.proc: subprocess.Popen | None = None
         self._ready = threading.Event()
+        self._saw_ready = False
         self._reader: threading.Thread | None = None
         self._log_lock = threading.Lock()
         self._log = b""
@@ -191,7 +192,9 @@ class Sitl:
                                      stderr=subprocess.PIPE)
         self._reader = threading.Thread(target=self._read_stderr, name=f"sitl-{self.sysid}-stderr", daemon=True)
         self._reader.start()
-        if not self._ready.wait(self.ready_timeout) or self.proc.poll() is not None:
+        # "ready" must have been seen: the event is also set when stderr closes (the daemon gave up), and at that
+        # moment the process may not have exited yet (poll() None), so its exit status alone is not enough
+        if not self._ready.wait(self.ready_timeout) or not self._saw_ready or self.proc.poll() is not None:
             self.stop()
             raise SitlError(f"the SITL (sysid {self.sysid}) did not become ready"
                             f"{'' if self.returncode is None else f', exit status {self.returncode}'}:\n{self.log}")
@@ -206,6 +209,7 @@ class Sitl:
                 with self._log_lock:
                     self._log += line
                 if line.startswith(READY_LINE):
+                    self._saw_ready = True
                     self._ready.set()
         self._ready.set()
 
