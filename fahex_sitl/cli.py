@@ -219,11 +219,11 @@ def cmd_design(args: argparse.Namespace) -> int:
     loops = None
     if args.loops is not None:
         loops = {n: load_loop(args.loops / f"{n}.yaml") for n in LOOP_ORDER}
-    log = (lambda s: print(s, file=sys.stderr)) if args.json else print
+    log = None if args.json else print  # under --json stdout is the JSON object and stderr stays quiet
     from .progress import bar
 
     t0 = time.perf_counter()
-    with bar(total=1, desc="design: syntheses", unit="axis", enabled=not args.json) as b:
+    with bar(total=1, desc="design", unit="step", enabled=not args.json) as b:
         designs = design_cascade(v, loops, progress=log, bar=b)
     seconds = time.perf_counter() - t0
     out_dir = CONTROLLERS_DIR if args.install else args.output
