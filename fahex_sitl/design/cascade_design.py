@@ -445,6 +445,8 @@ def design_cascade(vehicle: VehicleConfig, loops: dict[str, LoopDefinition] | No
     n_axes_jobs = len(jobs)
     jobs += [(loops[name], a, b, "full-order", None) for name in LOOP_ORDER]  # the references, in the same pool
     workers = min(os.cpu_count() or 1, len(jobs)) if workers is None else max(1, int(workers))
+    import control  # noqa: F401 - imported once here, before the workers fork, not once per worker (about 1.5 s)
+
     if bar is not None:
         bar.total = len(jobs)
         bar.refresh()

@@ -490,7 +490,7 @@ class SolverOptions:
         pole regions and several plants) or ``"nonsmooth"`` (the tangent-QP / BFGS method of this module; one
         plant, decay rate only).
     sqp_budget : int
-        SQP iterations allowed to a given start (``theta0``) over all its grid rounds; a random one gets a third.
+        SQP iterations allowed to a given start (``theta0``) over all its grid rounds; a random one gets a fifth.
     """
 
     max_iter: int = 300
@@ -1265,10 +1265,10 @@ def hinfstruct(
                 pt = prob.evaluate(pt.theta)
             stats.iterations += st.iterations
         if np.isfinite(pt.f) and opts.method == "sqp":
-            # a random start gets a third of the iteration budget of a given one
+            # a random start gets a fifth of the iteration budget of a given one
             er = epigraph_descent([(prob, True, region)] + extra, pt.theta, max_iter=opts.max_iter,
                                   rtol=min(opts.rtol, 1e-8), budget=opts.sqp_budget if si < n_given else
-                                  opts.sqp_budget // 3)
+                                  opts.sqp_budget // 5)
             stats.iterations += er.iterations
             stats.status = er.status
             if np.isfinite(er.gamma):
