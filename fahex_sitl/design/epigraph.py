@@ -92,6 +92,24 @@ def _free_mask(lam: NDArray, fixed: NDArray) -> NDArray:
     return free
 
 
+def _pole_rows(lam: NDArray, dlam: NDArray, alpha: NDArray, beta: NDArray, wmax: NDArray) -> tuple[NDArray, NDArray]:
+    """Pole-constraint values (≤ 0 inside) and θ-gradients for free poles ``lam`` with ``dlam = dλ/dθ``:
+    Re λ + α; Re λ sin β + |Im λ| cos β where β = acos ζ_min is finite; |λ|²/ω_max − ω_max where ω_max is finite."""
+    gre, gim = dlam.real, dlam.imag
+    pv, pg = [lam.real + alpha], [gre]
+    keep = np.isfinite(beta)
+    if keep.any():
+        b = beta[keep]
+        pv.append(lam.real[keep] * np.sin(b) + np.abs(lam.imag[keep]) * np.cos(b))
+        pg.append(np.sin(b)[:, None] * gre[keep] + (np.cos(b) * np.sign(lam.imag[keep]))[:, None] * gim[keep])
+    keep = np.isfinite(wmax)
+    if keep.any():
+        w = wmax[keep]
+        pv.append((lam.real[keep] ** 2 + lam.imag[keep] ** 2) / w - w)
+        pg.append(2.0 * (lam.real[keep, None] * gre[keep] + lam.imag[keep, None] * gim[keep]) / w[:, None])
+    return np.concatenate(pv), np.vstack(pg)
+
+
 class _Model:
     """One plant in the epigraph problem: its grids, and the values and gradients of its constraints."""
 
@@ -161,18 +179,9 @@ class _Model:
             WB = WB @ S1
         # dλ_j / dK̃ = (WB[j]^T CV[:, j]^T), flattened like K̃, then through the structure's Jacobian
         dl = np.einsum("jb,aj->jba", WB, CV).reshape(lf.size, -1) @ Jf.T
-        gre, gim = dl.real, dl.imag
-        reg = self.region
-        pv, pg = [lf.real + self.alpha], [gre]
-        if reg.min_damping > 0:
-            beta = np.arccos(reg.min_damping)
-            pv.append(lf.real * np.sin(beta) + np.abs(lf.imag) * np.cos(beta))
-            pg.append(np.sin(beta) * gre + np.cos(beta) * np.sign(lf.imag)[:, None] * gim)
-        if np.isfinite(reg.max_frequency):
-            wm = reg.max_frequency
-            pv.append((lf.real ** 2 + lf.imag ** 2) / wm - wm)
-            pg.append(2.0 * (lf.real[:, None] * gre + lf.imag[:, None] * gim) / wm)
-        pv, pg = np.concatenate(pv), np.vstack(pg)
+        pv, pg = _pole_rows(lf, dl, np.full(lf.size, self.alpha),
+                            np.full(lf.size, np.arccos(self.region.min_damping) if self.region.min_damping > 0
+                                    else np.nan), np.full(lf.size, self.region.max_frequency))
         npar = theta.size
         return (np.concatenate(vals) if vals else np.zeros(0),
                 np.vstack(grads) if grads else np.zeros((0, npar)), pv, pg, lf)
@@ -232,21 +241,8 @@ class _PoleStack:
         dl = np.einsum("mjb,maj->mjba", WB, CV).reshape(m, n, -1) @ Jf.T  # (m, n, npar)
         lf, dlf = lam[free], dl[free]  # model by model, free poles only
         owner = np.nonzero(free)[0]
-        gre, gim = dlf.real, dlf.imag
-        pv, pg = [lf.real + self.alpha[owner]], [gre]
-        b = self.beta[owner]
-        if np.any(np.isfinite(b)):
-            bb = np.where(np.isfinite(b), b, np.pi / 2)  # β = π/2: the damping row repeats the decay row's sign
-            keep = np.isfinite(b)
-            pv.append((lf.real * np.sin(bb) + np.abs(lf.imag) * np.cos(bb))[keep])
-            pg.append((np.sin(bb)[:, None] * gre + (np.cos(bb) * np.sign(lf.imag))[:, None] * gim)[keep])
-        wm = self.wmax[owner]
-        if np.any(np.isfinite(wm)):
-            keep = np.isfinite(wm)
-            w = wm[keep]
-            pv.append((lf.real[keep] ** 2 + lf.imag[keep] ** 2) / w - w)
-            pg.append(2.0 * (lf.real[keep, None] * gre[keep] + lf.imag[keep, None] * gim[keep]) / w[:, None])
-        return np.zeros(0), np.zeros((0, theta.size)), np.concatenate(pv), np.vstack(pg), (lam, free)
+        pv, pg = _pole_rows(lf, dlf, self.alpha[owner], self.beta[owner], self.wmax[owner])
+        return np.zeros(0), np.zeros((0, theta.size)), pv, pg, (lam, free)
 
     def margin(self, lam_free) -> float:
         lam, free = lam_free
