@@ -5,7 +5,9 @@ API
 ---
 ``bar(iterable=None, *, total=None, desc="", unit="it", enabled=True)``
     A ``tqdm`` bar over ``iterable`` (or updated by hand: ``with bar(total=n) as b: b.update()``). With
-    ``enabled=False`` or stderr not a terminal, a disabled bar: it iterates and counts, prints nothing.
+    ``enabled=False`` or stderr not a terminal, a disabled bar: it iterates and counts, prints nothing. Every
+    update is drawn (no ``mininterval`` throttling): the commands that use it take seconds per step, and tqdm's
+    default 0.1 s throttle could otherwise skip the last count when two steps finish together.
 ``phase(desc, estimate_s, *, enabled=True)``
     Context manager for one long blocking step (a compile, a solver): on a terminal, a bar that fills over
     ``estimate_s`` seconds of elapsed time, closed when the step ends; nothing otherwise.
@@ -37,7 +39,7 @@ def bar(iterable: Iterable | None = None, *, total: int | None = None, desc: str
         enabled: bool = True) -> tqdm:
     """A tqdm progress bar on stderr, disabled unless :func:`interactive`."""
     return tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr, disable=not interactive(enabled),
-                dynamic_ncols=True, leave=False)
+                dynamic_ncols=True, leave=False, mininterval=0, miniters=1)
 
 
 @contextlib.contextmanager
