@@ -155,7 +155,7 @@ def test_pacer_sleep_debt_and_forgiveness():
     assert p.wait(1.0, 0.5) == 0.0 and p.overruns == 1  # 0.4 s late: debt forgiven, re-anchored
     assert p.wait(1.5, 0.5) == pytest.approx(0.05)
     assert Pacer(0.0).wait(1e9, 0.0) == 0.0             # as fast as possible
-    assert chunk_ticks(1.0, 0.002) == 2 and chunk_ticks(10.0, 0.002) == 10 and chunk_ticks(0.0, 0.002) == 10
+    assert chunk_ticks(1.0, 0.002) == 2 and chunk_ticks(10.0, 0.002) == 10 and chunk_ticks(0.0, 0.002) == 20
 
 
 def test_geodetic_round_trip_and_scale():

@@ -69,12 +69,13 @@ class BootClock:
 
 
 def chunk_ticks(speedup: float, dt: float, wall_chunk_s: float = 0.002, min_sim_s: float = 0.004,
-                max_sim_s: float = 0.02) -> int:
+                max_sim_s: float = 0.04) -> int:
     """Control ticks to advance between two I/O polls.
 
     The chunk is about ``wall_chunk_s`` of wall time at the given speed-up, bounded to ``[min_sim_s, max_sim_s]`` of
-    simulated time (4–20 ms by default: the mission logic then runs at 50–250 Hz of simulated time, and a command
-    never waits more than a few milliseconds). ``speedup <= 0`` (as fast as possible) takes the largest chunk.
+    simulated time (4–40 ms by default, the longest being one period of the autopilot's logic at 25 Hz; a command
+    never waits more than a few milliseconds of wall time). ``speedup <= 0`` (as fast as possible) takes the
+    largest chunk.
 
     Parameters
     ----------

@@ -14,7 +14,7 @@ sysid N + 1)
     silence), from one socket, so replies come from the port clients learnt. Each link has its own telemetry
     schedule and parameter stream.
 The loop
-    Handle what arrived on the sockets, advance the closed loop by one compiled call of up to 4–20 ms of simulated
+    Handle what arrived on the sockets, advance the closed loop by one compiled call of up to 4–40 ms of simulated
     time when the :class:`~.clock.Pacer` says it is due (``--speedup N``: N × wall clock, ArduPilot's sleep-debt
     pacing; ``--speedup 0``: as fast as possible), run the autopilot's Python logic at :data:`AUTOPILOT_HZ` of
     simulated time (and at least every 20 ms of wall time), run the protocol timers and encode the telemetry that
@@ -78,7 +78,11 @@ API_LOCAL_BASE, API_REMOTE_BASE = 14580, 14540
 MAX_PEERS = 8
 PEER_TIMEOUT_S = 120.0
 _MAX_SLEEP_S = 0.02
-AUTOPILOT_HZ = 50.0     # simulated-time rate of the autopilot's Python logic (mission, modes, failsafes, battery)
+#: Simulated-time rate of the autopilot's Python logic (modes, mission, failsafes, land detector, battery). PX4 runs
+#: its navigator (missions, RTL, geofence) at 20 Hz; the setpoint shaping (speed and acceleration limits) that PX4's
+#: flight tasks do at 50 Hz runs here inside the compiled cascade at the control rate (500 Hz), so this rate only
+#: decides how soon a waypoint is seen reached or a failsafe acts (within 40 ms of simulated time).
+AUTOPILOT_HZ = 25.0
 _AP_WALL_S = 0.02       # ... and at least this often on the wall clock (speed-ups below 1)
 _POLL_S = 0.0005        # wall seconds between two socket polls while the loop runs without sleeping
 _TIMERS_S = 0.001       # wall seconds between two runs of the protocol timers when nothing else is due

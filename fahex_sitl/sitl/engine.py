@@ -58,8 +58,8 @@ def _disturbance(t: float, table: np.ndarray, base: np.ndarray, d: np.ndarray) -
 
 
 @njit(cache=True)
-def run_ticks(n: int, t: float, y: np.ndarray, p: np.ndarray, h: float, steps: int,
-              base: np.ndarray, table: np.ndarray, gusts: np.ndarray, wind_mean: np.ndarray,
+def run_ticks(n: int, t: float, row0: int, log: np.ndarray, log_row: int, y: np.ndarray, p: np.ndarray, h: float,
+              steps: int, base: np.ndarray, table: np.ndarray, gusts: np.ndarray, wind_mean: np.ndarray,
               turb: np.ndarray, turb_sigma: float, turb_tc: float, turb_noise: np.ndarray,
               sens_noise: np.ndarray, sigma: np.ndarray,
               cmd: np.ndarray, cst: np.ndarray, mass: float, g: float,
@@ -68,9 +68,12 @@ def run_ticks(n: int, t: float, y: np.ndarray, p: np.ndarray, h: float, steps: i
               kt_eff: np.ndarray, wset: np.ndarray, ws_a: np.ndarray, ws_b: np.ndarray, ws_d: np.ndarray,
               ws_r: np.ndarray, ws_rhs: np.ndarray, ws_p: np.ndarray, max_iter: int,
               work: np.ndarray, diag: np.ndarray, meas: np.ndarray, scratch: np.ndarray, out: np.ndarray,
-              d: np.ndarray, gust: np.ndarray, log: np.ndarray, log_row: int, stats: np.ndarray,
-              faults: np.ndarray, held: np.ndarray) -> float:
+              d: np.ndarray, gust: np.ndarray, stats: np.ndarray, faults: np.ndarray, held: np.ndarray) -> float:
     """Advance ``n`` control ticks from time ``t``; returns the new time.
+
+    Tick ``k`` uses row ``row0 + k`` of the noise blocks ``turb_noise`` and ``sens_noise``. The arguments after
+    ``log_row`` are the loop's own arrays and settings, the same on every call (:meth:`ClosedLoop.advance_ticks`
+    binds them once).
 
     ``stats`` accumulates: [0] ticks with a saturated rotor, [1] max tilt (rad), [2] slack-cable steps,
     [3] max touchdown speed (m/s), [4] on-ground flag of the last step, [5] diverged (non-finite state).
@@ -86,11 +89,11 @@ def run_ticks(n: int, t: float, y: np.ndarray, p: np.ndarray, h: float, steps: i
     for k in range(n):
         # wind: mean + gusts + turbulence, held over the tick
         if turb_sigma > 0.0:
-            turbulence_update(turb, turb_sigma, turb_tc, dt, turb_noise[k])
+            turbulence_update(turb, turb_sigma, turb_tc, dt, turb_noise[row0 + k])
         gust_sum(t, gusts, gust)
         for i in range(3):
             base[6 + i] = wind_mean[i] + turb[i] + gust[i]
-        measure(y, sens_noise[k], sigma, meas)
+        measure(y, sens_noise[row0 + k], sigma, meas)
         for grp in range(4):
             f = faults[grp]
             for i in range(3 * grp, 3 * grp + 3):
@@ -99,7 +102,7 @@ def run_ticks(n: int, t: float, y: np.ndarray, p: np.ndarray, h: float, steps: i
                 elif f == 1.0 or f == 3.0:
                     meas[i] = held[i]
                 else:
-                    meas[i] = 10.0 * (2.0 * ((sens_noise[k, i] * 7919.0) % 1.0) - 1.0)
+                    meas[i] = 10.0 * (2.0 * ((sens_noise[row0 + k, i] * 7919.0) % 1.0) - 1.0)
         cascade_tick(meas, cmd, cst, dt, mass, g, thr, gui, rp, yw, M, lb, ub, wv, wu, gamma, kt_eff, wset, ws,
                      max_iter, scratch, out)
         omega = out[0:6]
@@ -282,7 +285,8 @@ class ClosedLoop:
         self._held = np.zeros(N_MEAS)
         self.log = np.zeros((log_capacity, N_LOG))
         self.log_rows = 0
-        self._noise_row = self.NOISE_BLOCK   # drawn at the first tick
+        self._noise_row = self.NOISE_BLOCK   # drawn at the first tick (which also binds the kernel's arguments)
+        self._args: tuple = ()
 
     # ---- configuration -------------------------------------------------------------------------------------------
     def _apply_health(self) -> None:
@@ -291,6 +295,7 @@ class ClosedLoop:
         self.p[L.P_ROTOR_MUL:L.P_ROTOR_MUL + 6] = self.health
         self.ub_eff = np.where(self.health > 0, self.ub, 0.0)
         self.lb_eff = np.minimum(self.lb, self.ub_eff)
+        self._bind()
 
     def set_rotor_health(self, health: np.ndarray) -> None:
         """Thrust multipliers per rotor (1 healthy, 0 off), seen by the plant and by the allocation."""
@@ -312,11 +317,13 @@ class ClosedLoop:
         self.turb = np.zeros(3)
         if wind.turbulence > 0 and hasattr(self, "_turb_noise") and not self._turb_noise.any():
             self._noise_row = self.NOISE_BLOCK   # turbulence switched on: draw it from the next tick
+        self._bind()
 
     def add_disturbance(self, t_start: float, t_end: float, kind: int, axis: int, value: float) -> None:
         """A force (NED, N; ``kind=DIST_FORCE``) or torque (body, N m; ``DIST_TORQUE``) on ``axis`` over
         ``[t_start, t_end)``."""
         self.table = np.vstack([self.table, [t_start, t_end, float(kind), float(axis), value]])
+        self._bind()
 
     # ---- commands ----------------------------------------------------------------------------------------------------
     def arm(self, armed: bool = True) -> None:
@@ -370,6 +377,21 @@ class ClosedLoop:
         self._sens = self.rng.standard_normal((b, N_MEAS)) if self.sigma.any() else np.zeros((b, N_MEAS))
         self._turb_noise = self.rng.standard_normal((b, 3)) if self.wind.turbulence > 0 else np.zeros((b, 3))
         self._noise_row = 0
+        self._bind()
+
+    def _bind(self) -> None:
+        """Collect the arguments of :func:`run_ticks` that stay the same from call to call (the loop's arrays and
+        settings), once: rebuilding the tuple of ~45 arguments on every call cost about as much as a control tick.
+        Called again whenever one of those arrays is replaced (rotor health, wind, disturbances, new noise)."""
+        if not hasattr(self, "_sens"):
+            return          # before the first noise block: bound by _refill_noise
+        o = self.options
+        self._args = (self.y, self.p, self.h, self.steps, self.base, self.table, self.gusts, self.wind_mean,
+                      self.turb, self.wind.turbulence, self.wind.turbulence_time, self._turb_noise, self._sens, self.sigma,
+                      self.cmd, self.cst, self.vehicle.mass, self.vehicle.gravity, *self.packs, self.M,
+                      self.lb_eff, self.ub_eff, self.wv, self.wu, o.gamma, self.kt_eff, self.wset, *self.ws,
+                      o.max_iter, self.work, self.diag, self.meas, self.scratch, self.out, self.d, self.gust,
+                      self.stats, self.faults, self._held)
 
     def advance_ticks(self, n: int) -> None:
         """Run ``n`` control ticks."""
@@ -380,20 +402,15 @@ class ClosedLoop:
         if log.shape[0] and self.log_rows + n > log.shape[0]:
             grow = max(n, log.shape[0])
             self.log = log = np.vstack([log, np.zeros((grow, N_LOG))])
-        o = self.options
+        args = self._args
         while n > 0:
             i = self._noise_row
             if i >= self.NOISE_BLOCK:
                 self._refill_noise()
+                args = self._args
                 i = 0
             k = min(n, self.NOISE_BLOCK - i)
-            self.t = run_ticks(k, self.t, self.y, self.p, self.h, self.steps, self.base, self.table, self.gusts,
-                               self.wind_mean, self.turb, self.wind.turbulence, self.wind.turbulence_time,
-                               self._turb_noise[i:i + k], self._sens[i:i + k], self.sigma, self.cmd, self.cst,
-                               self.vehicle.mass, self.vehicle.gravity, *self.packs, self.M, self.lb_eff,
-                               self.ub_eff, self.wv, self.wu, o.gamma, self.kt_eff, self.wset, *self.ws, o.max_iter,
-                               self.work, self.diag, self.meas, self.scratch, self.out, self.d, self.gust, log,
-                               self.log_rows, self.stats, self.faults, self._held)
+            self.t = run_ticks(k, self.t, i, log, self.log_rows, *args)
             self._noise_row = i + k
             n -= k
             if log.shape[0]:
