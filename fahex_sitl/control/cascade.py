@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..allocation.wls import wls_achieved, wls_active_set
+from ..allocation.wls import SATURATION_TOL, wls_achieved, wls_active_set
 from . import layout as CL
 
 __all__ = ["pack_controller", "ss_output", "ss_advance", "reference_update", "cascade_tick", "wrap_pi"]
@@ -376,9 +376,9 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
     # ---- allocation
     it, _exact = wls_active_set(M, v, f, lb, ub, wv, wu, gamma, f, wset, ws, max_iter)
     wls_achieved(M, f, ach)
-    nsat = 0
+    nsat = 0   # working rotors at a bound; a failed one (lb == ub == 0) has no range to saturate, and is not counted
     for i in range(6):
-        if f[i] <= lb[i] + 1e-9 or f[i] >= ub[i] - 1e-9:
+        if lb[i] < ub[i] and (f[i] <= lb[i] + SATURATION_TOL or f[i] >= ub[i] - SATURATION_TOL):
             nsat += 1
         out[CL.O_F + i] = f[i]
         out[CL.O_OMEGA + i] = math.sqrt(max(f[i], 0.0) / kt_eff[i]) if kt_eff[i] > 0.0 else 0.0

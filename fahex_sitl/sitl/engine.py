@@ -57,6 +57,21 @@ def _disturbance(t: float, table: np.ndarray, base: np.ndarray, d: np.ndarray) -
             d[off + int(table[k, 3])] += table[k, 4]
 
 
+_MIX0, _MIX1, _MIX2 = np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
+
+
+@njit(cache=True)
+def garbage_value(step: int, i: int) -> float:
+    """The "garbage" sensor fault's nonsense for component ``i`` at physics step ``step``: uniform on [−10, 10),
+    from a splitmix64 hash of (step, i). It depends on neither the sensor noise settings (the shipped vehicle's
+    sigmas are 0) nor the loop's generator, so a fault does not change the noise of the rest of a seeded run."""
+    z = np.uint64(step * 64 + i) + _MIX0
+    z = (z ^ (z >> np.uint64(30))) * _MIX1
+    z = (z ^ (z >> np.uint64(27))) * _MIX2
+    z = z ^ (z >> np.uint64(31))
+    return 20.0 * (float(z >> np.uint64(11)) / 9007199254740992.0) - 10.0
+
+
 @njit(cache=True)
 def run_ticks(n: int, t: float, row0: int, log: np.ndarray, log_row: int, y: np.ndarray, p: np.ndarray, h: float,
               steps: int, base: np.ndarray, table: np.ndarray, gusts: np.ndarray, wind_mean: np.ndarray,
@@ -79,7 +94,8 @@ def run_ticks(n: int, t: float, row0: int, log: np.ndarray, log_row: int, y: np.
     [3] max touchdown speed (m/s), [4] on-ground flag of the last step, [5] diverged (non-finite state).
     ``log`` (rows ≥ log_row + n, or 0 rows for no log) receives one row per tick.
     ``faults`` (4,) is the state of the four measurement groups (position, velocity, attitude, rates): 0 healthy,
-    1 stuck (the last healthy value, kept in ``held`` (12,)), 2 garbage (uniform nonsense of ±10 units), 3 stuck
+    1 stuck (the last healthy value, kept in ``held`` (12,)), 2 garbage (uniform nonsense on ±10 units,
+    :func:`garbage_value`), 3 stuck
     in x and y only (a lost GPS: the altitude still comes from the barometer).
     The allocation workspace comes as its six arrays (``ws_*``, :class:`~fahex_sitl.allocation.wls.WlsWorkspace`
     order) and is reassembled here: typing a named tuple argument costs the caller several µs per call.
@@ -102,7 +118,7 @@ def run_ticks(n: int, t: float, row0: int, log: np.ndarray, log_row: int, y: np.
                 elif f == 1.0 or f == 3.0:
                     meas[i] = held[i]
                 else:
-                    meas[i] = 10.0 * (2.0 * ((sens_noise[row0 + k, i] * 7919.0) % 1.0) - 1.0)
+                    meas[i] = garbage_value(int(round(t / h)), i)
         cascade_tick(meas, cmd, cst, dt, mass, g, thr, gui, rp, yw, M, lb, ub, wv, wu, gamma, kt_eff, wset, ws,
                      max_iter, scratch, out)
         omega = out[0:6]
