@@ -94,11 +94,6 @@ class LoopDesign:
         }
 
 
-def _closed_poles(gp: GeneralizedPlant, K: StateSpace) -> np.ndarray:
-    """Poles of plant + controller (the generalized plant's template poles excluded: they are not in the loop)."""
-    return close_loop(gp, K).sys.poles()
-
-
 @dataclass
 class AxisSynthesis:
     """The structured synthesis of one axis (or of a whole loop that is not split): the local optima it found."""

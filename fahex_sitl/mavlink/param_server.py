@@ -295,15 +295,6 @@ class ParamStore:
         self._revisions[i] = self._revision
         return SetResult(True, v, "", True)
 
-    def reset_defaults(self) -> None:
-        """Set every parameter back to its default (callbacks are not consulted)."""
-        for i, spec in enumerate(self._specs):
-            v, _ = self._coerce(spec, spec.default)
-            if v != self._values[i]:
-                self._values[i] = v
-                self._revision += 1
-                self._revisions[i] = self._revision
-
 
 def param_value_msg(store: ParamStore, index: int) -> mavlink.MAVLink_param_value_message:
     """``PARAM_VALUE`` for parameter ``index`` (bytewise-encoded if INT32)."""

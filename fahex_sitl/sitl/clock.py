@@ -103,7 +103,6 @@ class Pacer:
     def __init__(self, speedup: float = 1.0, max_lag_s: float = 0.2):
         self.max_lag_s = float(max_lag_s)
         self.overruns = 0
-        self.forgiven_s = 0.0
         self._anchor: tuple[float, float] | None = None
         self.speedup = float(speedup)
 
@@ -142,7 +141,6 @@ class Pacer:
         lag = wall_now - due
         if lag > self.max_lag_s:
             self.overruns += 1
-            self.forgiven_s += lag
             self._anchor = (wall_now, sim_t)
             return 0.0
         return max(0.0, due - wall_now)

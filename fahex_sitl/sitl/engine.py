@@ -361,14 +361,6 @@ class ClosedLoop:
             self.cmd[CL.C_YAW] = yaw
             self.cmd[CL.C_MODE_YAW] = 0.0
 
-    def velocity(self, vel_ned, yaw_rate: float | None = None) -> None:
-        self.cmd[CL.C_VEL:CL.C_VEL + 3] = vel_ned
-        self.cmd[CL.C_MODE_XY] = 1.0
-        self.cmd[CL.C_MODE_Z] = 1.0
-        if yaw_rate is not None:
-            self.cmd[CL.C_YAWRATE] = yaw_rate
-            self.cmd[CL.C_MODE_YAW] = 1.0
-
     def attitude(self, roll: float | None, pitch: float | None = None) -> None:
         """Hold roll and pitch (rad) independently of the position loop; ``None`` gives them back to guidance."""
         if roll is None:
