@@ -354,13 +354,12 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     """Speed figures (the README's speed table); ``--soak``: memory growth and clock drift over hours of flight."""
     if args.soak is not None:
-        from .soak import run_soak
+        from .soak import passed, run_soak
 
         data = run_soak(args.soak)
         data.pop("daemon", None)
         _emit(args, data, "\n".join(f"{k:32s} {v}" for k, v in data.items()))
-        return 0 if data["stop_reason"] == "sim_duration" and data["error_total"] == 0 \
-            and data["memory_growth_mb"] < 10.0 else 1
+        return 0 if passed(data) else 1
     from .bench import run_benchmarks
 
     data = run_benchmarks(quick=args.quick, design=args.design, sitl=not args.no_sitl)

@@ -28,7 +28,7 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["run_soak", "soak_mission", "main"]
+__all__ = ["run_soak", "soak_mission", "passed", "MAX_GROWTH_MB", "main"]
 
 #: Last waypoint's sequence number in :func:`soak_mission` (its MISSION_ITEM_REACHED counts one loop).
 _N_ITEMS = 12
@@ -194,6 +194,15 @@ def run_soak(sim_hours: float = 1.0, sample_s: float = 0.5, params: dict | None 
     }
 
 
+#: Memory growth (MB) after the warm-up that still counts as flat over a soak.
+MAX_GROWTH_MB = 10.0
+
+
+def passed(out: dict) -> bool:
+    """The soak's verdict: it flew the whole requested time, with no error, and its memory stayed flat."""
+    return out["stop_reason"] == "sim_duration" and out["error_total"] == 0 and out["memory_growth_mb"] < MAX_GROWTH_MB
+
+
 _SHOWN = ("requested_sim_s", "sim_time_s", "wall_time_s", "real_time_factor", "sim_clock_drift_s",
           "time_boot_ms_drift_ms", "time_boot_ms_drift_ppm", "system_time_unix_offset_ms", "rss_after_warmup_mb",
           "rss_last_mb", "rss_peak_mb", "memory_growth_mb", "memory_slope_mb_per_sim_hour", "mission_loops",
@@ -221,8 +230,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'modes_seen':32s} {' '.join(out['modes_seen'])}")
         if out["warnings"]:
             print(f"{'warnings':32s} {out['warnings']}")
-    ok = out["stop_reason"] == "sim_duration" and out["error_total"] == 0 and out["memory_growth_mb"] < 10.0
-    return 0 if ok else 1
+    return 0 if passed(out) else 1
 
 
 if __name__ == "__main__":

@@ -58,8 +58,14 @@ def test_console_shows_flight_events_and_tlog_has_each_packet_once(fahex_sitl):
     sent = [m for m in recs if m.get_srcSystem() == v.sysid]
     assert [m.seq for m in sent if m.get_type() == "MISSION_ITEM_REACHED"] == list(range(6))
     assert sum(m.get_type() == "STATUSTEXT" and m.text == "Armed" for m in sent) == 1
-    boots = [m.time_boot_ms for m in sent if m.get_type() == "ATTITUDE"]
-    assert len(boots) > 50 and all(b > a for a, b in zip(boots, boots[1:]))   # no copy from the other link
+    att = [m for m in sent if m.get_type() == "ATTITUDE"]
+    boots = [m.time_boot_ms for m in att]
+    assert len(boots) > 50 and all(b >= a for a, b in zip(boots, boots[1:]))
+    # no copy from the other link: each link encodes its own ATTITUDE, and two of them may fall in the same
+    # millisecond (with the vehicle advanced in between when the loop catches up on a loaded machine), but the
+    # same message (content, sequence number aside) is written once
+    contents = [(m.time_boot_ms, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed) for m in att]
+    assert len(set(contents)) == len(contents)
     got = [m for m in recs if m.get_srcSystem() == 255]
     assert sum(m.get_type() == "COMMAND_LONG" for m in got) == 2               # ARM and MISSION_START, once each
 

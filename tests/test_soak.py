@@ -27,17 +27,18 @@ def _warm():
 
 
 def test_short_soak_memory_flat_and_no_errors():
-    from fahex_sitl.soak import run_soak
+    from fahex_sitl.soak import passed, run_soak
 
     out = run_soak(sim_hours=10 / 60, sample_s=0.25, max_wall_s=120.0)
     print({k: v for k, v in out.items() if k != "daemon"})
     assert out["stop_reason"] == "sim_duration"
-    assert abs(out["sim_clock_drift_s"]) < 0.05                      # one 20 ms chunk at most
+    assert abs(out["sim_clock_drift_s"]) < 0.05                      # one 40 ms chunk at most
     assert out["mission_loops"] >= 3                                   # it really flew the loop
     assert out["armed_at_end"] is True
     assert out["rss_samples"] >= 4
     assert out["memory_growth_mb"] < 10.0
     assert out["error_total"] == 0, out["errors"]
+    assert passed(out)
     assert out["daemon"].get("handler_errors", 0) == 0 and out["daemon"].get("loop_errors", 0) == 0
     assert not out["warnings"], out["warnings"]
 

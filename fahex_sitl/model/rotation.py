@@ -10,7 +10,14 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["quat_to_euler", "euler_to_quat", "quat_to_dcm", "euler_rates_matrix"]
+__all__ = ["quat_to_euler", "euler_to_quat", "quat_to_dcm", "euler_rates_matrix", "tilt_angle"]
+
+
+@njit(cache=True)
+def tilt_angle(qw: float, qx: float, qy: float, qz: float) -> float:
+    """Tilt (rad): the angle between the body z axis and NED down, ``cos = 1 − 2 (qx² + qy²)`` (= cos φ cos θ)."""
+    c = 1.0 - 2.0 * (qx * qx + qy * qy)
+    return math.acos(min(1.0, max(-1.0, c)))
 
 
 @njit(cache=True)

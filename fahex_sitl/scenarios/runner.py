@@ -213,9 +213,6 @@ def _metrics(scn: Scenario, loop: ClosedLoop, reached_at: list[float]) -> dict:
     k = t >= scn.metrics_after
     m["rms_pos_error"] = float(np.sqrt(np.mean(err[k] ** 2))) if k.any() else 0.0
     m["max_pos_error"] = float(np.max(err[k])) if k.any() else 0.0
-    eul = loop.logged("euler")
-    tilt = np.degrees(np.arccos(np.clip(np.cos(eul[:, 0]) * np.cos(eul[:, 1]), -1.0, 1.0)))
-    m["max_tilt_deg"] = float(np.max(tilt))
     # recovery after each disturbance: time from its onset until the error stays within the band (until the next
     # disturbance's onset or the end of the run)
     onsets = sorted({d.t_start for d in scn.disturbances})

@@ -64,6 +64,7 @@ from typing import Any
 
 from ..config import ConfigError
 from ..control.layout import O_REF_POS
+from .addresses import parse_hostport
 from .clock import BootClock, Pacer, chunk_ticks
 from .geo import DEFAULT_HOME, GeoPoint, LocalFrame, parse_home
 
@@ -119,20 +120,6 @@ def _packet_key(buf: bytes) -> bytes:
     if buf[0] == 0xFD:                  # MAVLink 2: magic len incompat compat SEQ sys comp msgid[3] payload
         return bytes(buf[:4]) + bytes(buf[5:10 + buf[1]])
     return bytes(buf[:2]) + bytes(buf[3:6 + buf[1]])     # MAVLink 1: magic len SEQ sys comp msgid payload
-
-
-def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
-    """``HOST:PORT`` or ``PORT`` → (host, port)."""
-    s = str(text).strip()
-    host, _, port = s.rpartition(":")
-    host = host or default_host
-    try:
-        p = int(port)
-    except ValueError:
-        raise ValueError(f"expected HOST:PORT or PORT, got {text!r}") from None
-    if not 0 <= p <= 65535:
-        raise ValueError(f"port {p} out of range")
-    return host, p
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from ..model import layout as L
 from ..model.dynamics import new_workspace, rk4_step
 from ..model.geometry import effectiveness_matrix
 from ..model.params import WinchProfile, initial_state, pack_params
-from ..model.rotation import quat_to_euler
+from ..model.rotation import quat_to_euler, tilt_angle
 from ..model.sensors import N_MEAS, measure
 from ..model.vehicle import VehicleConfig
 from ..model.wind import WindConfig, gust_sum, turbulence_update
@@ -135,9 +135,7 @@ def run_ticks(n: int, t: float, row0: int, log: np.ndarray, log_row: int, y: np.
             stats[0] += 1.0
         qw, qx, qy = y[6], y[7], y[8]
         qz = y[9]
-        # tilt = angle between body z and NED z: cos = 1 - 2 (qx^2 + qy^2)
-        ct = 1.0 - 2.0 * (qx * qx + qy * qy)
-        tilt = math.acos(min(1.0, max(-1.0, ct)))
+        tilt = tilt_angle(qw, qx, qy, qz)
         if tilt > stats[1]:
             stats[1] = tilt
         ok = True

@@ -43,6 +43,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Callable, Optional
 
+from .addresses import parse_hostport
+
 __all__ = ["Impairment", "DirectionStats", "RelayStats", "GilbertLoss", "LossyRelay", "main", "parse_hostport"]
 
 Address = tuple[str, int]
@@ -206,16 +208,6 @@ def _check_loopback(addr: Address, what: str) -> None:
         raise ValueError(f"{what} {addr[0]} is not a loopback address (the relay is for local tests only)")
     if not 0 <= addr[1] <= 65535:
         raise ValueError(f"{what} port {addr[1]} out of range")
-
-
-def parse_hostport(text: str) -> Address:
-    """``"HOST:PORT"`` or ``"PORT"`` (host 127.0.0.1) → ``(host, port)``; ValueError on anything else."""
-    host, _, port = text.rpartition(":")
-    try:
-        p = int(port)
-    except ValueError:
-        raise ValueError(f"bad address {text!r} (HOST:PORT expected)") from None
-    return (host or "127.0.0.1", p)
 
 
 class LossyRelay:
