@@ -5,16 +5,16 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-#: Module-scoped fixtures that cost minutes (``fahex-sitl design`` run afresh; the μ-analysis cascade): the tests
-#: that use one run on one pytest-xdist worker (``--dist loadgroup``), so the fixture is built once, not per worker.
-_SHARED_FIXTURES = ("redesign", "cascade")
+#: Module-scoped fixtures that cost minutes (``fahex-sitl design`` run afresh; the μ-analysis cascade and
+#: ``fahex-sitl analyze``): the tests of a module that use any of them run on one pytest-xdist worker (``--dist
+#: loadgroup``), so that each fixture is built once, not once per worker.
+_SHARED_FIXTURES = ("redesign", "cascade", "analyzed")
 
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        for name in _SHARED_FIXTURES:
-            if name in item.fixturenames:
-                item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}.{name}"))
+        if any(name in item.fixturenames for name in _SHARED_FIXTURES):
+            item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}.shared"))
 
 
 def pytest_sessionstart(session):

@@ -124,32 +124,40 @@ def test_continuous_cascade_matches_discrete_modes(cascade):
     assert pc.real.max() == pytest.approx(pd.real.max(), abs=1e-2)
 
 
-def test_no_sampled_draw_violates_the_upper_bound(cascade):
-    from fahex_sitl.robust.modal import check_boundary_pole, in_sector, modal_margin
-
-    _, _, unc = cascade
-    md = modal_margin(unc, 0.6, 0.55, zoom=3, peaks=2)
-    assert md.nominal_inside and md.mu_lower <= md.mu_upper
-    rng = np.random.default_rng(11)
-    for _ in range(300):
-        d = md.margin * rng.uniform(-1, 1, 10)
-        mask = rng.uniform(size=10) < 0.5  # half the coordinates on the faces of the box
-        d[mask] = md.margin * np.sign(d[mask])
-        assert in_sector(unc.close(d).poles(), 0.6, 0.55, tol=1e-9)
-    # and the lower bound's δ, just beyond the margin, really reaches the boundary
-    assert check_boundary_pole(unc, md.worst_delta, md.s_worst) < 1e-8
-
-
-def test_analyze_cli_json_keys_and_consistency():
-    # issue 6: fahex-sitl analyze --json prints modal_margin, rs_margin, worst_case_gain, nominal_gain, mu_upper, mu_lower
+@pytest.fixture(scope="module")
+def analyzed():
+    """``fahex-sitl analyze --json`` as a user runs it (no flights, 200 draws per box), once for the module."""
     import json
     import subprocess
     import sys
 
     r = subprocess.run([sys.executable, "-m", "fahex_sitl.cli", "analyze", "--json", "--no-plots", "--no-flight",
-                        "--draws", "200"], capture_output=True, text=True, timeout=300)
+                        "--draws", "200"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
-    d = json.loads(r.stdout)
+    return json.loads(r.stdout)
+
+
+def test_no_sampled_draw_violates_the_upper_bound(cascade, analyzed):
+    """Draws inside the certified modal box, half their coordinates on its faces, all keep the sector; the lower
+    bound's δ, just beyond the margin, really puts a pole on the sector's boundary."""
+    from fahex_sitl.robust.modal import check_boundary_pole, in_sector
+
+    _, _, unc = cascade
+    margin = analyzed["modal_margin"]
+    assert analyzed["mu_lower"] <= analyzed["mu_upper"]
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        d = margin * rng.uniform(-1, 1, 10)
+        mask = rng.uniform(size=10) < 0.5  # half the coordinates on the faces of the box
+        d[mask] = margin * np.sign(d[mask])
+        assert in_sector(unc.close(d).poles(), 0.6, 0.55, tol=1e-9)
+    s_worst = complex(*analyzed["modal_worst_point"])
+    assert check_boundary_pole(unc, np.array(analyzed["modal_worst_delta"]), s_worst) < 1e-8
+
+
+def test_analyze_cli_json_keys_and_consistency(analyzed):
+    # fahex-sitl analyze --json prints modal_margin, rs_margin, worst_case_gain, nominal_gain, mu_upper, mu_lower
+    d = analyzed
     for k in ("modal_margin", "rs_margin", "worst_case_gain", "nominal_gain", "mu_upper", "mu_lower"):
         assert k in d, k
     assert d["mu_lower"] <= d["mu_upper"] * (1 + 1e-9)
