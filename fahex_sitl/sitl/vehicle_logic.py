@@ -85,6 +85,7 @@ from ..control import layout as CL
 from ..mavlink.param_server import ParamStore
 from ..mission.items import INT32_MAX, Mission, MissionItem
 from ..model import layout as L
+from ..model.battery import Battery
 from ..model.rotation import quat_to_euler
 from ..model.wind import WindConfig
 from .geo import GeoPoint, LocalFrame
@@ -93,7 +94,7 @@ from .geofence import Geofence
 __all__ = [
     "FlightMode", "MODE_CODES", "px4_custom_mode", "mode_from_px4", "mode_from_custom_mode", "base_mode_flags",
     "Verdict", "StatusText", "ItemReached", "CurrentItem", "ModeChanged", "ArmedChanged", "HomeChanged",
-    "LandedChanged", "Event", "VehicleState", "Battery", "Autopilot",
+    "LandedChanged", "Event", "VehicleState", "Autopilot",
     "TAKEOFF_DETECT_M", "LAND_DETECT_S", "FORCE_ARM_MAGIC", "FORCE_ARM_QGC",
 ]
 
@@ -275,54 +276,6 @@ class VehicleState(NamedTuple):
     rotor_speed: np.ndarray
     rotor_thrust: np.ndarray
     on_ground: bool
-
-
-class Battery:
-    """A simple battery: momentum-theory rotor power, constant-efficiency electronics, linear open-circuit voltage.
-
-    Power per rotor ``P = f^{3/2} / (FM · √(2 ρ A))`` (ideal induced power over a figure of merit), plus avionics.
-    Open-circuit voltage falls linearly from 4.2 V to 3.5 V per cell with the charge used; an internal resistance sags
-    it under load. Good enough for telemetry that moves; not a battery model.
-
-    Parameters
-    ----------
-    cells, capacity_mah, r_internal_ohm : pack
-    rotor_radius_m, figure_of_merit, avionics_w : power model
-    """
-
-    def __init__(self, cells: int = 4, capacity_mah: float = 5000.0, r_internal_ohm: float = 0.03,
-                 rotor_radius_m: float = 0.0635, figure_of_merit: float = 0.6, avionics_w: float = 4.0):
-        self.cells = int(cells)
-        self.capacity_mah = float(capacity_mah)
-        self.r_internal = float(r_internal_ohm)
-        self._k = 1.0 / (figure_of_merit * math.sqrt(2.0 * 1.225 * math.pi * rotor_radius_m ** 2))
-        self.avionics_w = float(avionics_w)
-        self.reset()
-
-    def reset(self) -> None:
-        self.consumed_mah = 0.0
-        self.energy_j = 0.0
-        self.current_a = self.avionics_w / (4.2 * self.cells)
-
-    @property
-    def remaining(self) -> float:
-        """State of charge, 0…1."""
-        return max(0.0, 1.0 - self.consumed_mah / self.capacity_mah)
-
-    @property
-    def voltage(self) -> float:
-        """Terminal voltage (V) under the present load."""
-        v_oc = self.cells * (3.5 + 0.7 * self.remaining)
-        return max(0.0, v_oc - self.r_internal * self.current_a)
-
-    def update(self, dt: float, rotor_thrust) -> None:
-        """Draw for ``dt`` seconds (simulated) at the given rotor thrusts (N; a list is fastest: this runs at every
-        autopilot update, where numpy costs more than the sum of six numbers)."""
-        power = sum(f ** 1.5 for f in rotor_thrust if f > 0.0) * self._k + self.avionics_w
-        v = max(self.cells * 3.0, self.cells * (3.5 + 0.7 * self.remaining))
-        self.current_a = power / v
-        self.consumed_mah += self.current_a * dt / 3.6
-        self.energy_j += power * dt
 
 
 # ---- the autopilot -----------------------------------------------------------------------------------------------
