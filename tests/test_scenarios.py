@@ -138,13 +138,32 @@ def test_broken_scenario_file_is_one_line(tmp_path):
     assert r.stderr.strip() == f"error: {bad}: duration: must be > 0.0 s, got -1.0"
 
 
-def test_tick_path_never_imports_the_design_toolkit():
-    code = ("import sys; from fahex_sitl.sitl.engine import ClosedLoop; from fahex_sitl.model.vehicle import "
-            "default_vehicle; v = default_vehicle(); c = ClosedLoop(v); c.arm(); c.advance(0.1); "
-            "bad = [m for m in ('control', 'slycot', 'scipy.optimize') if m in sys.modules]; print(bad)")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+#: What the runtime (sitl, control, allocation, model, mission, mavlink) must never load: the design toolkit and our
+#: own design and robustness packages (``fahex_sitl.design`` imports only numpy and scipy, so checking for
+#: ``control`` alone would not see a runtime import of it).
+DESIGN_SIDE = ("control", "slycot", "scipy.optimize", "fahex_sitl.design", "fahex_sitl.robust")
+
+
+def _loaded_design_side(code: str) -> list:
+    probe = f"import sys\n{code}\nprint([m for m in {DESIGN_SIDE!r} if m in sys.modules])"
+    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == "[]"
+    return eval(r.stdout.strip().splitlines()[-1])
+
+
+def test_tick_path_never_imports_the_design_toolkit():
+    assert _loaded_design_side(
+        "from fahex_sitl.sitl.engine import ClosedLoop\nfrom fahex_sitl.model.vehicle import default_vehicle\n"
+        "c = ClosedLoop(default_vehicle()); c.arm(); c.advance(0.1)") == []
+
+
+def test_the_daemons_whole_stack_never_imports_the_design_side():
+    """``fahex-sitl run``'s stack (links, autopilot, MAVLink vehicle, closed loop), built and flown for a simulated
+    second through the CLI's own entry point."""
+    assert _loaded_design_side(
+        "from fahex_sitl.cli import main\n"
+        "rc = main(['run', '--no-gcs', '--no-api', '--listen', '127.0.0.1:0', '--speedup', '0', '--quiet',\n"
+        "           '--sim-duration', '1'])\nassert rc == 0, rc") == []
 
 
 def test_scheduled_rotor_failure_keeps_the_vehicle_upright():
