@@ -145,7 +145,7 @@ def test_count_zero_clears():
     assert ack_of(out) == M.MAV_MISSION_ACCEPTED
     assert len(server.mission) == 0 and server.current_seq == 0
     (cur,) = [m for m in out if m.get_type() == "MISSION_CURRENT"]
-    assert cur.total == 0 and cur.mission_state == M.MISSION_STATE_NO_MISSION
+    assert cur.total == 65535 and cur.mission_state == M.MISSION_STATE_NO_MISSION   # the spec: UINT16_MAX = none
 
 
 def test_clear_all():
@@ -412,8 +412,8 @@ def test_on_change_callback_and_set_plan():
 def test_mission_current_builder():
     m = VEHICLE(mission_current_msg(7, 5, M.MISSION_STATE_ACTIVE, 1))
     assert (m.seq, m.total, m.mission_state, m.mission_mode) == (4, 5, 3, 1)
-    m = VEHICLE(mission_current_msg(0, 0))
-    assert (m.seq, m.total, m.mission_state) == (0, 0, M.MISSION_STATE_NO_MISSION)
+    m = VEHICLE(mission_current_msg(0, 0))     # no mission: total UINT16_MAX, mission_mode 2 (suspended)
+    assert (m.seq, m.total, m.mission_state, m.mission_mode) == (0, 65535, M.MISSION_STATE_NO_MISSION, 2)
 
 
 # --- property: random traffic never crashes and never corrupts -----------------------------------------------------

@@ -66,11 +66,13 @@ from ..mission.items import (
     item_from_message,
 )
 
-__all__ = ["MissionServer", "mission_current_msg", "statustext_msg"]
+__all__ = ["MissionServer", "mission_current_msg", "statustext_msg", "MISSION_MODE_ACTIVE", "MISSION_MODE_SUSPENDED"]
 
 Peer = tuple[int, int]
 _MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 _MAX_SNAPSHOTS = 8
+#: ``MISSION_CURRENT.mission_mode``: 1 = in a mode that executes the mission, 2 = suspended (any other mode).
+MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED = 1, 2
 
 
 def statustext_msg(text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> mavlink.MAVLink_statustext_message:
@@ -79,21 +81,25 @@ def statustext_msg(text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> m
 
 
 def mission_current_msg(seq: int, total: int, mission_state: int | None = None,
-                        mission_mode: int = 0) -> mavlink.MAVLink_mission_current_message:
-    """A ``MISSION_CURRENT`` with the MAVLink 2 extensions ``total``, ``mission_state`` and ``mission_mode``.
+                        mission_mode: int = MISSION_MODE_SUSPENDED) -> mavlink.MAVLink_mission_current_message:
+    """A ``MISSION_CURRENT`` with the MAVLink 2 extensions ``total``, ``mission_state`` and ``mission_mode``, as the
+    MAVLink spec defines them (docs/mavlink.md, "MISSION_CURRENT").
 
     Parameters
     ----------
-    seq : current item; clamped to ``0 … total−1`` (MAVLINK.md §6: keep ``seq < total``).
-    total : number of items in the flight plan.
+    seq : current item; clamped to ``0 … total−1`` (keep ``seq < total``); 0 without a mission.
+    total : number of items in the flight plan; sent as ``UINT16_MAX`` (65535) when there is none (the spec's
+        "no mission on the vehicle"; 0 would mean "not supported").
     mission_state : ``MISSION_STATE`` (UNKNOWN 0, NO_MISSION 1, NOT_STARTED 2, ACTIVE 3, PAUSED 4, COMPLETE 5);
         default NO_MISSION when ``total == 0``, else NOT_STARTED.
-    mission_mode : 1 when the vehicle is in mission mode, else 0.
+    mission_mode : :data:`MISSION_MODE_ACTIVE` (1) in mission mode, :data:`MISSION_MODE_SUSPENDED` (2) otherwise
+        (0 = unknown).
     """
+    total = max(0, min(int(total), 0xFFFE))
     if mission_state is None:
         mission_state = mavlink.MISSION_STATE_NO_MISSION if total == 0 else mavlink.MISSION_STATE_NOT_STARTED
     seq = 0 if total <= 0 else max(0, min(int(seq), total - 1))
-    return mavlink.MAVLink_mission_current_message(seq, max(0, min(int(total), 0xFFFF)), mission_state,
+    return mavlink.MAVLink_mission_current_message(seq, total if total > 0 else 0xFFFF, mission_state,
                                                    mission_mode)
 
 
@@ -147,8 +153,8 @@ class MissionServer:
         self.on_current = on_current
         #: ``MISSION_STATE`` reported in MISSION_CURRENT; set by the executor (reset here on a new plan).
         self.mission_state: int = mavlink.MISSION_STATE_NO_MISSION
-        #: 1 while the vehicle is in mission mode (set by the executor).
-        self.mission_mode: int = 0
+        #: ``MISSION_CURRENT.mission_mode``: 1 in mission mode, 2 otherwise (set by the executor).
+        self.mission_mode: int = MISSION_MODE_SUSPENDED
         #: Incremented each time any plan is replaced or cleared.
         self.mission_version: int = 0
         self._plans: dict[int, Mission] = {t: Mission((), t) for t in MISSION_TYPES}

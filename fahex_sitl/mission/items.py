@@ -43,6 +43,8 @@ from typing import Any, Iterable, Iterator
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from .fence_rules import check_fence_item
+
 __all__ = [
     "MissionItem", "Mission", "ValidationResult", "MissionItemError",
     "validate_item", "check_item", "check_plan", "item_from_message", "result_name",
@@ -384,6 +386,9 @@ def check_item(item: MissionItem) -> ValidationResult:
         return _bad(C.MAV_MISSION_INVALID_PARAM5_X, item, "x outside int32")
     if not (INT32_MIN <= item.y <= INT32_MAX):
         return _bad(C.MAV_MISSION_INVALID_PARAM6_Y, item, "y outside int32")
+    if item.mission_type == C.MAV_MISSION_TYPE_FENCE:      # PX4's fence rules (fence_rules module docstring)
+        result, reason = check_fence_item(item.frame, item.command, item.param1)
+        return _OK if result == C.MAV_MISSION_ACCEPTED else _bad(result, item, reason)
     allowed = _COMMANDS_BY_TYPE.get(item.mission_type)
     if allowed is None:
         return _bad(C.MAV_MISSION_UNSUPPORTED, item, f"mission_type {item.mission_type} not supported")

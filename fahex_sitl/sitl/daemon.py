@@ -182,8 +182,10 @@ class TlogWriter:
 
 
 def signing_timestamp() -> int:
-    """MAVLink signing time: 10 µs units since 2015-01-01 00:00 UTC."""
-    return int((time.time() - 1420070400.0) * 1e5)
+    """MAVLink signing time now: 10 µs units since 2015-01-01 00:00 UTC (:mod:`fahex_sitl.mavlink.signing`)."""
+    from ..mavlink.signing import signing_timestamp as at
+
+    return at()
 
 
 def signing_key(text: str) -> bytes:
@@ -200,8 +202,9 @@ def signing_key(text: str) -> bytes:
 class UdpLink:
     """One UDP socket serving one link: receive from anyone, send to the fixed remote and the recent peers."""
 
-    def __init__(self, index: int, cfg: LinkConfig, sysid: int, compid: int = 1):
+    def __init__(self, index: int, cfg: LinkConfig, sysid: int, compid: int = 1, unix_time=time.time):
         self.index = index
+        self.unix_time = unix_time          # the signing clock (Unix seconds; tests pass a fake)
         self.cfg = cfg
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
@@ -225,6 +228,7 @@ class UdpLink:
 
         self._header_len = mavlink.HEADER_LEN_V1 + 2
         self.tx = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._tx_comp: dict[int, Any] = {}   # packers of our other components (the winch), same signing state
         self.rx = mavlink.MAVLink(None)
         self.rx.robust_parsing = True
         self.counters: Counter = Counter()
@@ -235,7 +239,9 @@ class UdpLink:
     def set_signing(self, key: bytes, timestamp: int | None = None) -> None:
         """MAVLink 2 signing (devguide message_signing.md): sign everything sent, accept only correctly signed
         packets with increasing timestamps (pymavlink's checks: a new stream at most one minute old)."""
-        ts = signing_timestamp() if timestamp is None else int(timestamp)
+        from ..mavlink.signing import SignatureVerifier, signing_timestamp as at
+
+        ts = at(self.unix_time()) if timestamp is None else int(timestamp)
         self.tx.signing.secret_key = key
         self.tx.signing.sign_outgoing = True
         self.tx.signing.link_id = self.index & 0xFF
@@ -243,6 +249,7 @@ class UdpLink:
         self.rx.signing.secret_key = key
         self.rx.signing.timestamp = max(ts, self.rx.signing.timestamp)
         self.rx.signing.allow_unsigned_callback = lambda _mav, _msgid: False
+        self.rx.check_signature = SignatureVerifier(self.rx.signing, self.unix_time)   # signature before state
 
     def signing_counters(self) -> dict:
         sg = self.rx.signing
@@ -263,12 +270,17 @@ class UdpLink:
             except OSError:
                 self.counters["recv_errors"] += 1
                 break
-            if addr != self.remote:
-                self.peers[addr] = now
-                if len(self.peers) > MAX_PEERS:
-                    del self.peers[min(self.peers, key=self.peers.get)]
+            if self.rx.signing.secret_key is None:    # signed link: only once a packet passed (note_peer)
+                self.note_peer(addr, now)
             out.append((addr, data))
         return out
+
+    def note_peer(self, addr: tuple[str, int], now: float) -> None:
+        """``addr`` talked to us: it gets what this link sends (the last :data:`MAX_PEERS`)."""
+        if addr != self.remote:
+            self.peers[addr] = now
+            if len(self.peers) > MAX_PEERS:
+                del self.peers[min(self.peers, key=self.peers.get)]
 
     def parse(self, data: bytes) -> list[Any]:
         """MAVLink messages in one datagram (bad data and unknown ids are returned as such, to be counted)."""
@@ -294,9 +306,27 @@ class UdpLink:
         return out
 
     def pack(self, msg: Any) -> bytes:
-        buf = msg.pack(self.tx)
-        self.tx.seq = (self.tx.seq + 1) % 256
+        """Pack ``msg`` from our autopilot component, or from the component named by its ``src_component``
+        attribute (the winch: its own sequence numbers, the link's signing state)."""
+        comp = getattr(msg, "src_component", None)
+        tx = self.tx if comp is None else self._component_packer(int(comp))
+        if tx.signing.sign_outgoing:        # the timestamp follows the clock (fahex_sitl.mavlink.signing)
+            from ..mavlink.signing import stamp_outgoing
+
+            tx.signing.timestamp = max(tx.signing.timestamp, self.rx.signing.timestamp)
+            stamp_outgoing(tx, self.unix_time())
+        buf = msg.pack(tx)
+        tx.seq = (tx.seq + 1) % 256
         return bytes(buf)
+
+    def _component_packer(self, compid: int) -> Any:
+        tx = self._tx_comp.get(compid)
+        if tx is None:
+            from pymavlink.dialects.v20 import common as mavlink
+
+            tx = self._tx_comp[compid] = mavlink.MAVLink(None, srcSystem=self.tx.srcSystem, srcComponent=compid)
+            tx.signing = self.tx.signing
+        return tx
 
     def send(self, buf: bytes, targets: list[tuple[str, int]]) -> None:
         for addr in targets:
@@ -486,7 +516,7 @@ class SitlDaemon:
     def _poll(self, now: float, links: list | None = None) -> None:
         """Receive and handle what is waiting on ``links`` (default: every link)."""
         for ln in self.links if links is None else links:
-            for _addr, data in ln.receive(now):
+            for addr, data in ln.receive(now):
                 self.counters["rx_datagrams"] += 1
                 for msg in ln.parse(data):
                     kind = msg.get_type()
@@ -494,6 +524,7 @@ class SitlDaemon:
                         self.counters["rx_bad"] += 1
                         self.mav.counters["rx_bad"] += 1
                         continue
+                    ln.note_peer(addr, now)
                     if kind.startswith("UNKNOWN_"):
                         self.counters["rx_unknown"] += 1
                         continue

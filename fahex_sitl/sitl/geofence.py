@@ -6,7 +6,8 @@ Plan items (MAVLink ``NAV_FENCE_*``, x/y = lat/lon·1e7 in a global frame)
     of vertices of its polygon, which is made of that many *consecutive* items of the same command (QGC/PX4 layout;
     two polygons of the same kind simply follow each other). A group whose vertex counts disagree or that is cut
     short is skipped and reported in :attr:`Geofence.problems`.
-    ``NAV_FENCE_CIRCLE_INCLUSION`` (5003) / ``_EXCLUSION`` (5004): centre x/y, ``param1`` = radius (m).
+    ``NAV_FENCE_CIRCLE_INCLUSION`` (5003) / ``_EXCLUSION`` (5004): centre x/y, ``param1`` = radius (m); a radius
+    of 0 (MAVSDK sends it) or NaN contains no point, a negative one counts by its size (PX4's ``d² < r²``).
     ``NAV_FENCE_RETURN_POINT`` (5000) is stored but unused (Return goes home).
 Breach rule (PX4 ``Geofence::isInsidePolygonOrCircle``)
     Breached when outside **every** inclusion zone (if there is at least one), or inside **any** exclusion zone.
@@ -26,6 +27,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from ..mission.fence_rules import vertex_count
 from .geo import LocalFrame
 
 __all__ = ["Geofence", "Polygon", "Circle", "point_in_polygon", "FENCE_VERTEX_INCL", "FENCE_VERTEX_EXCL",
@@ -77,7 +79,10 @@ class Circle:
     inclusion: bool
 
     def contains(self, n: float, e: float) -> bool:
-        return math.hypot(n - self.center[0], e - self.center[1]) <= self.radius
+        """Inside or on the circle; PX4 (``Geofence::insideCircle``, ``d² < r²``) reads the radius by its size, so
+        a radius of 0 (or NaN) contains no point."""
+        r = abs(self.radius)
+        return r > 0.0 and math.hypot(n - self.center[0], e - self.center[1]) <= r
 
 
 @dataclass
@@ -99,10 +104,10 @@ class Geofence:
             it = items[i]
             cmd = int(it.command)
             if cmd in (FENCE_VERTEX_INCL, FENCE_VERTEX_EXCL):
-                n = int(it.param1) if math.isfinite(it.param1) else 0
+                n = vertex_count(it.param1)
                 group = items[i:i + n] if n >= 3 else []
                 if (len(group) == n and n >= 3
-                        and all(int(g.command) == cmd and int(g.param1) == n for g in group)):
+                        and all(int(g.command) == cmd and vertex_count(g.param1) == n for g in group)):
                     verts = np.array([fence._ne(g) for g in group])
                     fence.polygons.append(Polygon(verts, cmd == FENCE_VERTEX_INCL))
                     i += n
@@ -115,11 +120,8 @@ class Geofence:
                 i = j
                 continue
             if cmd in (FENCE_CIRCLE_INCL, FENCE_CIRCLE_EXCL):
-                r = float(it.param1)
-                if math.isfinite(r) and r > 0.0:
-                    fence.circles.append(Circle(fence._ne(it), r, cmd == FENCE_CIRCLE_INCL))
-                else:
-                    fence.problems.append(f"item {it.seq}: circle radius {r!r} m, skipped")
+                r = float(it.param1)       # stored whatever its radius, as PX4 does (Circle.contains)
+                fence.circles.append(Circle(fence._ne(it), r, cmd == FENCE_CIRCLE_INCL))
             i += 1
         return fence
 

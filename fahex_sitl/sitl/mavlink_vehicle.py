@@ -50,10 +50,11 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from ..control import layout as CL
-from ..mavlink.mission_server import MissionServer, statustext_msg
+from ..mavlink.mission_server import MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED, MissionServer, statustext_msg
 from ..mavlink.param_server import ParamServer, ParamStore
 from ..mission.items import INT32_MAX, Mission
 from .clock import BootClock
+from .telemetry_streams import ON_REQUEST_RATES_HZ, StreamEncoder
 from .vehicle_logic import (
     FORCE_ARM_MAGIC, FORCE_ARM_QGC, ArmedChanged, Autopilot, CurrentItem, Event, FlightMode, HomeChanged,
     ItemReached, LandedChanged, ModeChanged, StatusText, Verdict, base_mode_flags, mode_from_custom_mode,
@@ -275,6 +276,8 @@ class MavlinkVehicle:
         self.sysid = int(sysid)
         self.compid = int(compid)
         self.rates = dict(DEFAULT_RATES_HZ if rates is None else rates)
+        for mid, hz in ON_REQUEST_RATES_HZ.items():     # served on request (telemetry_streams)
+            self.rates.setdefault(mid, hz)
         self.uid = int(uid) if uid else (0x4641484558000000 | self.sysid)   # "FAHEX" + sysid
         self.mission_server = MissionServer(self.sysid, self.compid, on_change=self._on_plan,
                                             on_current=self._on_current)
@@ -308,6 +311,7 @@ class MavlinkVehicle:
             C.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
             C.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
         }
+        self._producers.update(StreamEncoder(autopilot, clock).producers())
         self._handlers: dict[str, Callable[[Any, float, int], list[Out]]] = {
             "HEARTBEAT": self._on_heartbeat,
             "COMMAND_LONG": self._on_command,
@@ -417,7 +421,7 @@ class MavlinkVehicle:
                 finally:
                     self._syncing = False
                 self.mission_server.mission_state = self.ap.mission_state
-                self.mission_server.mission_mode = int(self.ap.mode == FlightMode.MISSION)
+                self.mission_server.mission_mode = self._mission_mode()
                 out += [Out(None, m) for m in msgs if m.get_type() == "MISSION_CURRENT"]
             elif isinstance(ev, (ModeChanged, ArmedChanged)):
                 hb = True
@@ -432,12 +436,16 @@ class MavlinkVehicle:
     def _sync_mission(self, now: float) -> list[Out]:
         ms = self.mission_server
         ms.mission_state = self.ap.mission_state
-        ms.mission_mode = int(self.ap.mode == FlightMode.MISSION)
+        ms.mission_mode = self._mission_mode()
         key = (ms.current_seq, len(ms.mission), ms.mission_state, ms.mission_mode)
         if key != self._mc_key:
             self._mc_key = key
             return [Out(None, ms.mission_current())]
         return []
+
+    def _mission_mode(self) -> int:
+        """``MISSION_CURRENT.mission_mode``: 1 in mission mode, 2 (suspended) in any other."""
+        return MISSION_MODE_ACTIVE if self.ap.mode == FlightMode.MISSION else MISSION_MODE_SUSPENDED
 
     def _on_plan(self, mission_type: int, plan: Mission) -> None:
         if mission_type == C.MAV_MISSION_TYPE_MISSION:
