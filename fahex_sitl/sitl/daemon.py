@@ -152,6 +152,7 @@ class DaemonConfig:
     quiet: bool = False
     rerun: str | None = None
     signing: bytes | None = None
+    payload: bool = False
 
     @property
     def sysid(self) -> int:
@@ -420,14 +421,20 @@ class SitlDaemon:
         if cold:
             _compile_outlook(time.perf_counter() - t0)
             self.log(f"compiled in {time.perf_counter() - t0:.0f} s")
-        self.loop = ClosedLoop(vehicle, controllers, opts, np.random.default_rng(cfg.seed), state=state)
+        self.loop = ClosedLoop(vehicle, controllers, opts, np.random.default_rng(cfg.seed), state=state,
+                               payload=cfg.payload)
         self.frame = LocalFrame(GeoPoint(cfg.home.lat_deg, cfg.home.lon_deg, cfg.home.alt_m))
         self.autopilot = Autopilot(self.loop, self.params, self.frame)
         if cfg.signing is not None:
             for ln in self.links:
                 ln.set_signing(cfg.signing)
+        winch = None
+        if cfg.payload:                 # the Sect. 5.1 payload and its winch (compid 169)
+            from .winch import Winch
+
+            winch = Winch(self.loop, self.clock)
         self.mav = MavlinkVehicle(self.autopilot, self.params, self.clock, sysid=cfg.sysid,
-                                  n_links=len(self.links))
+                                  n_links=len(self.links), winch=winch)
         self.mav.on_dropped = self._console   # events during an injected MAVLink signal loss still reach the console
         if plan is not None:
             ok, reason = self.mav.preload(plan)
@@ -766,6 +773,9 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
                         "setup'); unsigned, wrongly signed and replayed packets are then rejected and counted")
     p.add_argument("--signing-key-file", type=Path, default=None, metavar="FILE",
                    help="the same, read from a file (keeps the key off the command line)")
+    p.add_argument("--payload", action="store_true",
+                   help="fly the cable-suspended payload (paper Sect. 5.1) on its winch, MAVLink component 169 "
+                        "(MAV_CMD_DO_WINCH, WINCH_STATUS)")
     p.add_argument("--rerun", type=str, default=None, metavar="SINK",
                    help="live rerun view: 'spawn' (start a viewer), a rerun+http:// address, or FILE.rrd")
     p.set_defaults(func=cmd_run)
@@ -824,7 +834,7 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
                         duration_s=args.duration, sim_duration_s=args.sim_duration, params=tuple(params),
                         seed=int(args.seed),
                         stats_json=args.stats_json, quiet=bool(args.quiet), rerun=args.rerun,
-                        signing=_signing_from_args(args))
+                        signing=_signing_from_args(args), payload=bool(getattr(args, "payload", False)))
 
 
 def cmd_run(args: argparse.Namespace) -> int:

@@ -55,6 +55,7 @@ from ..mavlink.param_server import ParamServer, ParamStore
 from ..mission.items import INT32_MAX, Mission
 from .clock import BootClock
 from .telemetry_streams import ON_REQUEST_RATES_HZ, StreamEncoder
+from .winch import STATUS_RATE_HZ as WINCH_STATUS_HZ, WINCH_COMPID, Winch
 from .vehicle_logic import (
     FORCE_ARM_MAGIC, FORCE_ARM_QGC, ArmedChanged, Autopilot, CurrentItem, Event, FlightMode, HomeChanged,
     ItemReached, LandedChanged, ModeChanged, StatusText, Verdict, base_mode_flags, mode_from_custom_mode,
@@ -269,8 +270,10 @@ class MavlinkVehicle:
     """
 
     def __init__(self, autopilot: Autopilot, params: ParamStore, clock: BootClock, *, sysid: int = 1,
-                 compid: int = 1, n_links: int = 1, rates: dict[int, float] | None = None, uid: int | None = None):
+                 compid: int = 1, n_links: int = 1, rates: dict[int, float] | None = None, uid: int | None = None,
+                 winch: Winch | None = None):
         self.ap = autopilot
+        self.winch = winch      # the payload winch, its own component (compid 169), or None
         self.params = params
         self.clock = clock
         self.sysid = int(sysid)
@@ -278,6 +281,8 @@ class MavlinkVehicle:
         self.rates = dict(DEFAULT_RATES_HZ if rates is None else rates)
         for mid, hz in ON_REQUEST_RATES_HZ.items():     # served on request (telemetry_streams)
             self.rates.setdefault(mid, hz)
+        if winch is not None:
+            self.rates.setdefault(C.MAVLINK_MSG_ID_WINCH_STATUS, WINCH_STATUS_HZ)
         self.uid = int(uid) if uid else (0x4641484558000000 | self.sysid)   # "FAHEX" + sysid
         self.mission_server = MissionServer(self.sysid, self.compid, on_change=self._on_plan,
                                             on_current=self._on_current)
@@ -312,6 +317,8 @@ class MavlinkVehicle:
             C.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
         }
         self._producers.update(StreamEncoder(autopilot, clock).producers())
+        if winch is not None:
+            self._producers[C.MAVLINK_MSG_ID_WINCH_STATUS] = winch.status
         self._handlers: dict[str, Callable[[Any, float, int], list[Out]]] = {
             "HEARTBEAT": self._on_heartbeat,
             "COMMAND_LONG": self._on_command,
@@ -381,6 +388,8 @@ class MavlinkVehicle:
         for m in self.mission_server.tick(now):
             out.append(Out(self._route(m), m))
         out += self._sync_mission(now)
+        if self.winch is not None:
+            out += [Out(None, m) for m in self.winch.tick(now)]
         for i, ln in enumerate(self.links):
             for m in ln.params.tick(now):
                 out.append(Out(i, m))
@@ -560,6 +569,9 @@ class MavlinkVehicle:
 
     # ---- commands ------------------------------------------------------------------------------------------------
     def _on_command(self, msg: Any, now: float, link: int) -> list[Out]:
+        if self.winch is not None and msg.target_component == WINCH_COMPID and msg.target_system in (0, self.sysid):
+            direct, bcast = self.winch.handle_command(msg, now)
+            return [Out(link, m) for m in direct] + [Out(None, m) for m in bcast]
         if not self._for_us(msg):
             return []
         src = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
