@@ -26,8 +26,13 @@ Commands (COMMAND_LONG and COMMAND_INT, MAVLINK.md §4)
 SET_MODE message
     Decoded as PX4 ``custom_mode`` (main << 16 | sub << 24); never acknowledged (there is no ACK for it): the next
     HEARTBEAT shows the mode. An extra HEARTBEAT goes out at once on every mode or arming change.
+Winch
+    With a :class:`~fahex_sitl.sitl.winch.Winch` (``--payload``), commands addressed to compid 169 go to it and are
+    answered from 169; its HEARTBEAT and WINCH_STATUS go out from 169 (docs/mavlink.md, "Winch").
 Telemetry
-    Per-link intervals (defaults :data:`DEFAULT_RATES_HZ`), changed by SET_MESSAGE_INTERVAL (−1 off, 0 default) and by
+    Per-link intervals (defaults :data:`DEFAULT_RATES_HZ`, plus the streams of
+    :mod:`~fahex_sitl.sitl.telemetry_streams`, off until asked for), changed by SET_MESSAGE_INTERVAL (−1 off,
+    0 default) and by
     the legacy REQUEST_DATA_STREAM (mapped to the message groups ArduPilot uses). Schedules run on the wall clock and
     accumulate (``next += interval``), so a rate is exact on average: after a short stall of the process (another
     program took the CPU) the late messages follow at once, one per loop iteration; after a long one (more than
