@@ -41,14 +41,17 @@ def _forged(srcsys: int, srccomp: int, link_id: int, ahead_s: float):
     return bytes(msg.pack(mav))
 
 
-def test_vehicle_packets_verify_at_a_gcs_after_an_hour_of_uptime():
-    """The vehicle's link signs on a fake clock started an hour ago; a GCS given the key now (pymavlink
-    ``setup_signing``: its timestamp is its own clock) must accept its packets. With a timestamp read once and then
-    advanced per packet, they are an hour old: a new stream more than a minute behind, rejected."""
+def test_vehicle_packets_verify_at_a_gcs_after_an_hour_of_uptime(monkeypatch):
+    """The clock of the whole process (vehicle link and GCS) is faked: the vehicle's link starts signing an hour
+    ago; a GCS given the key now (pymavlink ``setup_signing``: its timestamp is its clock) must accept its packets.
+    With a timestamp read once and then advanced per packet they are an hour old: a new stream more than a minute
+    behind, rejected."""
+    real = time.time
+    offset = [-HOUR]
+    monkeypatch.setattr(time, "time", lambda: real() + offset[0])
     gcs_port = free_udp_port()
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=245, source_component=190)
-    clock = FakeClock(time.time() - HOUR)
-    link = UdpLink(0, LinkConfig("gcs", ("127.0.0.1", 0), ("127.0.0.1", gcs_port)), sysid=1, unix_time=clock)
+    link = UdpLink(0, LinkConfig("gcs", ("127.0.0.1", 0), ("127.0.0.1", gcs_port)), sysid=1)
     try:
         link.set_signing(KEY)
         hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_HEXAROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 3, 3)
@@ -57,8 +60,8 @@ def test_vehicle_packets_verify_at_a_gcs_after_an_hour_of_uptime():
         time.sleep(0.1)
         while gcs.recv_match(blocking=False) is not None:     # what came in the first hour, before the key
             pass
-        clock.t += HOUR                                       # an hour of uptime later
-        gcs.setup_signing(KEY, sign_outgoing=True)            # its timestamp: its own (real) clock
+        offset[0] = 0.0                                       # an hour of uptime later
+        gcs.setup_signing(KEY, sign_outgoing=True)            # its timestamp: the clock now
         got = []
         for _ in range(10):
             link.send(link.pack(hb), link.targets(HOUR))
@@ -67,8 +70,8 @@ def test_vehicle_packets_verify_at_a_gcs_after_an_hour_of_uptime():
                 got.append(m)
         assert len(got) == 10 and all(m.get_signed() for m in got)
         assert gcs.mav.signing.goodsig_count >= 10 and gcs.mav.signing.badsig_count == 0
-        stamp = link.tx.signing.timestamp
-        assert abs(stamp - signing_timestamp(clock.t)) < 1000   # within 10 ms of the clock: it follows it
+        # within 10 ms (1000 units of 10 us) of the clock: it follows it
+        assert abs(link.tx.signing.timestamp - signing_timestamp(real())) < 1000
     finally:
         link.close()
         gcs.close()

@@ -203,9 +203,9 @@ def signing_key(text: str) -> bytes:
 class UdpLink:
     """One UDP socket serving one link: receive from anyone, send to the fixed remote and the recent peers."""
 
-    def __init__(self, index: int, cfg: LinkConfig, sysid: int, compid: int = 1, unix_time=time.time):
+    def __init__(self, index: int, cfg: LinkConfig, sysid: int, compid: int = 1, unix_time=None):
         self.index = index
-        self.unix_time = unix_time          # the signing clock (Unix seconds; tests pass a fake)
+        self.unix_time = unix_time or (lambda: time.time())   # the signing clock (Unix s; read at every packet)
         self.cfg = cfg
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
