@@ -92,3 +92,17 @@ def test_bad_requests_get_result_codes_and_leave_the_cable(bench):
     assert winch_cmd(b, M.WINCH_RELAXED)[0] == M.MAV_RESULT_ACCEPTED
     b.fly(0.5)
     assert not w.status_flags() & FLAG["clutch_engaged"] and w.length()[1] > 0.0
+
+
+def test_a_resent_command_is_answered_not_executed_twice(bench):
+    b, w = bench, bench.winch
+    assert winch_cmd(b, M.WINCH_HOLD)[0] == M.MAV_RESULT_ACCEPTED
+    l0 = w.length()[0]
+    first = M.MAVLink_command_long_message(1, 169, M.MAV_CMD_DO_WINCH, 0, 1, M.WINCH_RELATIVE_LENGTH_CONTROL,
+                                           -0.2, 1.0, 0, 0, 0)
+    retry = M.MAVLink_command_long_message(1, 169, M.MAV_CMD_DO_WINCH, 1, 1, M.WINCH_RELATIVE_LENGTH_CONTROL,
+                                           -0.2, 1.0, 0, 0, 0)
+    assert of_type(b.send(first), "COMMAND_ACK")[0].result == M.MAV_RESULT_ACCEPTED
+    assert of_type(b.send(retry), "COMMAND_ACK")[0].result == M.MAV_RESULT_ACCEPTED
+    b.fly(2.0)
+    assert w.length()[0] == pytest.approx(l0 - 0.2)          # once, not twice

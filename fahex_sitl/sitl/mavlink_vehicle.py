@@ -384,6 +384,8 @@ class MavlinkVehicle:
         """Periodic work: the autopilot's ``events``, mission/parameter timers, MISSION_CURRENT on change and the
         telemetry that is due."""
         out = self._convert(list(events) + self.ap.drain_events(), now)
+        if self.winch is not None:      # its sequences run on, whatever the link does
+            out += [Out(None, m) for m in self.winch.tick(now)]
         if self.signal_lost:  # nothing goes out (the timers still run, so retries resume on restore)
             self.counters["tx_dropped_signal_lost"] += len(out)
             if self.on_dropped is not None:
@@ -393,8 +395,6 @@ class MavlinkVehicle:
         for m in self.mission_server.tick(now):
             out.append(Out(self._route(m), m))
         out += self._sync_mission(now)
-        if self.winch is not None:
-            out += [Out(None, m) for m in self.winch.tick(now)]
         for i, ln in enumerate(self.links):
             for m in ln.params.tick(now):
                 out.append(Out(i, m))

@@ -5,7 +5,9 @@ Component
     Its own HEARTBEAT (``MAV_TYPE_WINCH``, ``MAV_AUTOPILOT_INVALID``) once a second on every link, and
     ``WINCH_STATUS`` (line length, speed, tension in kg, status flags) from compid 169 on the links' telemetry
     schedules (2 Hz by default, SET_MESSAGE_INTERVAL changes it). Commands addressed to compid 169 are answered by
-    it: ``MAV_CMD_DO_WINCH`` (below), ``REQUEST_MESSAGE`` of WINCH_STATUS; anything else is UNSUPPORTED.
+    it: ``MAV_CMD_DO_WINCH`` (below), ``REQUEST_MESSAGE`` of WINCH_STATUS; anything else is UNSUPPORTED. A
+    COMMAND_LONG re-sent with ``confirmation > 0`` within :data:`DUPLICATE_WINDOW_S` gets the first ACK again
+    and is not executed twice (a lost ACK must not pay the line out twice).
 The cable
     The compiled model already reads its cable length from the parameter vector at every step (a quintic
     pay-out ``L₀ → L₁`` over ``[t₀, t₀ + D]``, :func:`fahex_sitl.model.dynamics.winch`): every winch motion is
@@ -27,6 +29,7 @@ The cable
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -45,6 +48,7 @@ TOUCHDOWN_S = 1.0           # DELIVER: time on the ground before reeling up
 LOCKING_S = 0.5             # the locking sequence
 LOAD_PAYLOAD_M = 0.5        # LOAD_PAYLOAD: line paid out beyond the shortest length to present the hook
 STATUS_RATE_HZ = 2.0        # default WINCH_STATUS rate
+DUPLICATE_WINDOW_S = 3.0    # a re-sent DO_WINCH (confirmation > 0) this soon is answered, not executed again
 _AT = 0.005                 # m: "at" a length
 #: MAV_WINCH_STATUS_FLAG bits (the MAVLink common set; pymavlink 2.4 names only the first four)
 FLAG = {"healthy": 1, "fully_retracted": 2, "moving": 4, "clutch_engaged": 8, "locked": 16, "dropping": 32,
@@ -72,6 +76,7 @@ class Winch:
         self._phase_t = 0.0          # sim time the phase began
         self._next_hb = -math.inf
         self.counters = {"commands": 0, "refused": 0}
+        self._last: tuple | None = None   # (sender, command, params), wall time, result of the last DO_WINCH
 
     # ---- the cable -----------------------------------------------------------------------------------------------
     def length(self) -> tuple[float, float]:
@@ -254,8 +259,14 @@ class Winch:
         p = tuple(float(v) for v in (msg.param1, msg.param2, msg.param3, msg.param4))
         extra: list = []
         text = ""
+        key = (src, cmd, tuple(struct.pack("<4f", *p)))
+        retry = getattr(msg, "confirmation", 0) > 0          # a COMMAND_LONG re-sent: its ACK was lost
+        if cmd == C.MAV_CMD_DO_WINCH and retry and self._last is not None and self._last[0] == key \
+                and now - self._last[1] <= DUPLICATE_WINDOW_S:
+            return [self.ack(cmd, self._last[2], src)], []     # answered again, not executed again
         if cmd == C.MAV_CMD_DO_WINCH:
             result, text = self.command(p)
+            self._last = (key, now, result)
         elif cmd == C.MAV_CMD_REQUEST_MESSAGE and p[0] in (C.MAVLINK_MSG_ID_WINCH_STATUS,
                                                            C.MAVLINK_MSG_ID_HEARTBEAT):
             result = C.MAV_RESULT_ACCEPTED
