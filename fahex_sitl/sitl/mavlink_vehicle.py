@@ -26,8 +26,13 @@ Commands (COMMAND_LONG and COMMAND_INT, MAVLINK.md §4)
 SET_MODE message
     Decoded as PX4 ``custom_mode`` (main << 16 | sub << 24); never acknowledged (there is no ACK for it): the next
     HEARTBEAT shows the mode. An extra HEARTBEAT goes out at once on every mode or arming change.
+Winch
+    With a :class:`~fahex_sitl.sitl.winch.Winch` (``--payload``), commands addressed to compid 169 go to it and are
+    answered from 169; its HEARTBEAT and WINCH_STATUS go out from 169 (docs/mavlink.md, "Winch").
 Telemetry
-    Per-link intervals (defaults :data:`DEFAULT_RATES_HZ`), changed by SET_MESSAGE_INTERVAL (−1 off, 0 default) and by
+    Per-link intervals (defaults :data:`DEFAULT_RATES_HZ`, plus the streams of
+    :mod:`~fahex_sitl.sitl.telemetry_streams`, off until asked for), changed by SET_MESSAGE_INTERVAL (−1 off,
+    0 default) and by
     the legacy REQUEST_DATA_STREAM (mapped to the message groups ArduPilot uses). Schedules run on the wall clock and
     accumulate (``next += interval``), so a rate is exact on average: after a short stall of the process (another
     program took the CPU) the late messages follow at once, one per loop iteration; after a long one (more than
@@ -50,10 +55,12 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from ..control import layout as CL
-from ..mavlink.mission_server import MissionServer, statustext_msg
+from ..mavlink.mission_server import MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED, MissionServer, statustext_msg
 from ..mavlink.param_server import ParamServer, ParamStore
 from ..mission.items import INT32_MAX, Mission
 from .clock import BootClock
+from .telemetry_streams import ON_REQUEST_RATES_HZ, StreamEncoder
+from .winch import STATUS_RATE_HZ as WINCH_STATUS_HZ, WINCH_COMPID, Winch
 from .vehicle_logic import (
     FORCE_ARM_MAGIC, FORCE_ARM_QGC, ArmedChanged, Autopilot, CurrentItem, Event, FlightMode, HomeChanged,
     ItemReached, LandedChanged, ModeChanged, StatusText, Verdict, base_mode_flags, mode_from_custom_mode,
@@ -268,13 +275,19 @@ class MavlinkVehicle:
     """
 
     def __init__(self, autopilot: Autopilot, params: ParamStore, clock: BootClock, *, sysid: int = 1,
-                 compid: int = 1, n_links: int = 1, rates: dict[int, float] | None = None, uid: int | None = None):
+                 compid: int = 1, n_links: int = 1, rates: dict[int, float] | None = None, uid: int | None = None,
+                 winch: Winch | None = None):
         self.ap = autopilot
+        self.winch = winch      # the payload winch, its own component (compid 169), or None
         self.params = params
         self.clock = clock
         self.sysid = int(sysid)
         self.compid = int(compid)
         self.rates = dict(DEFAULT_RATES_HZ if rates is None else rates)
+        for mid, hz in ON_REQUEST_RATES_HZ.items():     # served on request (telemetry_streams)
+            self.rates.setdefault(mid, hz)
+        if winch is not None:
+            self.rates.setdefault(C.MAVLINK_MSG_ID_WINCH_STATUS, WINCH_STATUS_HZ)
         self.uid = int(uid) if uid else (0x4641484558000000 | self.sysid)   # "FAHEX" + sysid
         self.mission_server = MissionServer(self.sysid, self.compid, on_change=self._on_plan,
                                             on_current=self._on_current)
@@ -308,6 +321,9 @@ class MavlinkVehicle:
             C.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
             C.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
         }
+        self._producers.update(StreamEncoder(autopilot, clock).producers())
+        if winch is not None:
+            self._producers[C.MAVLINK_MSG_ID_WINCH_STATUS] = winch.status
         self._handlers: dict[str, Callable[[Any, float, int], list[Out]]] = {
             "HEARTBEAT": self._on_heartbeat,
             "COMMAND_LONG": self._on_command,
@@ -368,6 +384,8 @@ class MavlinkVehicle:
         """Periodic work: the autopilot's ``events``, mission/parameter timers, MISSION_CURRENT on change and the
         telemetry that is due."""
         out = self._convert(list(events) + self.ap.drain_events(), now)
+        if self.winch is not None:      # its sequences run on, whatever the link does
+            out += [Out(None, m) for m in self.winch.tick(now)]
         if self.signal_lost:  # nothing goes out (the timers still run, so retries resume on restore)
             self.counters["tx_dropped_signal_lost"] += len(out)
             if self.on_dropped is not None:
@@ -417,7 +435,7 @@ class MavlinkVehicle:
                 finally:
                     self._syncing = False
                 self.mission_server.mission_state = self.ap.mission_state
-                self.mission_server.mission_mode = int(self.ap.mode == FlightMode.MISSION)
+                self.mission_server.mission_mode = self._mission_mode()
                 out += [Out(None, m) for m in msgs if m.get_type() == "MISSION_CURRENT"]
             elif isinstance(ev, (ModeChanged, ArmedChanged)):
                 hb = True
@@ -432,12 +450,16 @@ class MavlinkVehicle:
     def _sync_mission(self, now: float) -> list[Out]:
         ms = self.mission_server
         ms.mission_state = self.ap.mission_state
-        ms.mission_mode = int(self.ap.mode == FlightMode.MISSION)
+        ms.mission_mode = self._mission_mode()
         key = (ms.current_seq, len(ms.mission), ms.mission_state, ms.mission_mode)
         if key != self._mc_key:
             self._mc_key = key
             return [Out(None, ms.mission_current())]
         return []
+
+    def _mission_mode(self) -> int:
+        """``MISSION_CURRENT.mission_mode``: 1 in mission mode, 2 (suspended) in any other."""
+        return MISSION_MODE_ACTIVE if self.ap.mode == FlightMode.MISSION else MISSION_MODE_SUSPENDED
 
     def _on_plan(self, mission_type: int, plan: Mission) -> None:
         if mission_type == C.MAV_MISSION_TYPE_MISSION:
@@ -552,6 +574,9 @@ class MavlinkVehicle:
 
     # ---- commands ------------------------------------------------------------------------------------------------
     def _on_command(self, msg: Any, now: float, link: int) -> list[Out]:
+        if self.winch is not None and msg.target_component == WINCH_COMPID and msg.target_system in (0, self.sysid):
+            direct, bcast = self.winch.handle_command(msg, now)
+            return [Out(link, m) for m in direct] + [Out(None, m) for m in bcast]
         if not self._for_us(msg):
             return []
         src = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
