@@ -364,22 +364,30 @@ def test_request_message_acks_before_the_message():
 
 
 def test_sys_status_health_and_telemetry_content():
+    """Every telemetry message, asked for as a GCS does (MAV_CMD_REQUEST_MESSAGE), and what it says at rest."""
     b = Bench()
     b.fly(0.1)
-    ss = b._out([(None, b.mv._sys_status(b.now))])[0]
+
+    def requested(mid: int):
+        r, out = b.command(M.MAV_CMD_REQUEST_MESSAGE, mid)
+        assert r == M.MAV_RESULT_ACCEPTED, mid
+        got = [m for m in out if m.get_msgId() == mid]
+        assert len(got) == 1, (mid, out)
+        return got[0]
+
+    ss = requested(M.MAVLINK_MSG_ID_SYS_STATUS)
     for bit in (M.MAV_SYS_STATUS_SENSOR_3D_GYRO, M.MAV_SYS_STATUS_SENSOR_3D_ACCEL, M.MAV_SYS_STATUS_SENSOR_3D_MAG,
                 M.MAV_SYS_STATUS_SENSOR_GPS, M.MAV_SYS_STATUS_PREARM_CHECK):
         assert ss.onboard_control_sensors_present & bit and ss.onboard_control_sensors_health & bit
     assert ss.onboard_control_sensors_health & M.MAV_SYS_STATUS_GEOFENCE
     assert ss.voltage_battery > 15000 and ss.battery_remaining == 100
     for mid in b.mv.rates:
-        m = b._out([(None, b.mv._producers[mid](b.now))])[0]
-        assert m.get_msgId() == mid
-    g = b._out([(None, b.mv._global_position_int(b.now))])[0]
+        requested(mid)
+    g = requested(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
     assert (g.lat, g.lon, g.alt, g.relative_alt) == (LAT0, LON0, 488000, 0)
-    gps = b._out([(None, b.mv._gps_raw_int(b.now))])[0]
+    gps = requested(M.MAVLINK_MSG_ID_GPS_RAW_INT)
     assert gps.fix_type >= 3 and gps.satellites_visible >= 6
-    act = b._out([(None, b.mv._actuator_output_status(b.now))])[0]
+    act = requested(M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS)
     assert act.active == 0x3F
 
 
@@ -444,7 +452,7 @@ def test_mission_on_ground_takes_off_and_runs_do_items_jumps_and_ends_in_hold():
     reached = [m.seq for m in of_type(msgs, "MISSION_ITEM_REACHED")]
     assert reached == [0, 1, 2, 3, 0, 1, 2, 3, 4, 5, 6]
     assert b.ap.mode == FlightMode.HOLD and b.ap.airborne
-    assert b.loop.cmd[12] == pytest.approx(2.0)                       # DO_CHANGE_SPEED applied
+    assert b.loop.cmd[CL.C_VMAX_H] == pytest.approx(2.0)              # DO_CHANGE_SPEED applied
     assert math.degrees(b.loop.cmd[CL.C_YAW]) == pytest.approx(90.0)  # heading of item 2 kept (NaN = keep)
     hp = of_type(msgs, "HOME_POSITION")[-1]
     assert hp.altitude == pytest.approx(494000, abs=500)              # DO_SET_HOME at 6 m
