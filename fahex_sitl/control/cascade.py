@@ -49,6 +49,7 @@ _C_MODE_YAW, _C_YAWRATE, _C_RESET_REF = CL.C_MODE_YAW, CL.C_YAWRATE, CL.C_RESET_
 _S_REF_POS, _S_REF_VEL, _S_REF_YAW, _S_X, _MAXO, _S_F = (CL.S_REF_POS, CL.S_REF_VEL, CL.S_REF_YAW, CL.S_X,
                                                         CL.MAX_ORDER, CL.S_F)
 _S_TILT, _C_TILT_TC, _C_FLAT_SHARE = CL.S_TILT, CL.C_TILT_TC, CL.C_FLAT_SHARE
+_C_DIRECT, _C_FORCE = CL.C_DIRECT, CL.C_FORCE
 
 
 def pack_controller(A, B, C, D, L, low, high) -> np.ndarray:
@@ -206,6 +207,21 @@ def reference_update(cmd: np.ndarray, cst: np.ndarray, dt: float) -> None:
     else:
         e = min(max(cmd[_C_YAWRATE], -rate), rate) * dt
     cst[_S_REF_YAW] = wrap_pi(ryaw + e)
+
+
+@njit(cache=True)
+def _direct_force(direct: int, meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, v: np.ndarray) -> None:
+    """Direct body force on the axes of ``direct`` (bit 1: x, y; bit 2: z) instead of the position loops' output;
+    the reference of those axes follows the measured state, so the loops take over without a jump."""
+    if direct & 1:
+        v[0], v[1] = cmd[_C_FORCE], cmd[_C_FORCE + 1]
+        for i in range(2):
+            cst[_S_REF_POS + i] = meas[i]
+            cst[_S_REF_VEL + i] = meas[3 + i]
+    if direct & 2:
+        v[2] = cmd[_C_FORCE + 2]
+        cst[_S_REF_POS + 2] = meas[2]
+        cst[_S_REF_VEL + 2] = meas[5]
 
 
 @njit(cache=True)
@@ -372,6 +388,10 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
     v[3] = min(max(ur[0], lo0), hi0)
     v[4] = min(max(ur[1], lo1), hi1)
     v[5] = min(max(uy[0], lo2), hi2)
+    direct = int(cmd[_C_DIRECT])
+    if direct != 0:
+        _direct_force(direct, meas, cmd, cst, v)
+        hold_guidance = hold_guidance or (direct & 1) != 0
 
     # ---- allocation
     it, _exact = wls_active_set(M, v, f, lb, ub, wv, wu, gamma, f, wset, ws, max_iter)
@@ -392,7 +412,8 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
 
     # ---- controller state updates with anti-windup on what was really applied
     us[0] = min(max(ach[2] - fz_hover, lo_t), hi_t)
-    ss_advance(thr, x, x_thr, e, u, us, tmp)
+    if (direct & 2) == 0:
+        ss_advance(thr, x, x_thr, e, u, us, tmp)
     if not hold_guidance:
         ss_advance(gui, x, x_gui, eg, ug, ugs, tmp)
     ur_s = scratch[58:60]

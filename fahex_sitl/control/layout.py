@@ -25,7 +25,9 @@ C_YAWRATE = 22       # rad/s, used in yaw-rate mode
 C_RESET_REF = 23     # 1: snap the reference to the measured state on the next tick (then cleared)
 C_TILT_TC = 24       # s, time constant of the tilt the force-first split commands (0: none)
 C_FLAT_SHARE = 25    # share of C_FLAT_LIMIT the force keeps in steady banking (the rest is transient headroom)
-N_CMD = 26
+C_DIRECT = 26        # bit 1: body F_x, F_y from C_FORCE (roll/pitch from C_ROLL/C_PITCH with C_ATT_OVR); bit 2: F_z
+C_FORCE = 27         # 27..29 body force FRD (N) of the direct axes (attitude offboard, manual Stabilized/Altitude)
+N_CMD = 30
 
 # ---- cascade memory --------------------------------------------------------------------------------------------------
 S_REF_POS = 0        # 0..2 reference position NED (m)

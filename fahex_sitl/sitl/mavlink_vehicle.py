@@ -53,6 +53,8 @@ from ..control import layout as CL
 from ..mavlink.mission_server import MissionServer, statustext_msg
 from ..mavlink.param_server import ParamServer, ParamStore
 from ..mission.items import INT32_MAX, Mission
+from . import flight_mode_link
+from .attitude_offboard import thrust_body_of
 from .clock import BootClock
 from .vehicle_logic import (
     FORCE_ARM_MAGIC, FORCE_ARM_QGC, ArmedChanged, Autopilot, CurrentItem, Event, FlightMode, HomeChanged,
@@ -328,6 +330,7 @@ class MavlinkVehicle:
                      "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_CLEAR_ALL",
                      "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST", "MISSION_REQUEST_PARTIAL_LIST"):
             self._handlers[name] = self._on_mission
+        flight_mode_link.install(self)   # MANUAL_CONTROL, FOLLOW_TARGET, DO_ORBIT
 
     # ---- setup ---------------------------------------------------------------------------------------------------
     def add_link(self) -> int:
@@ -377,6 +380,7 @@ class MavlinkVehicle:
         for m in self.mission_server.tick(now):
             out.append(Out(self._route(m), m))
         out += self._sync_mission(now)
+        out += [Out(None, m) for m in flight_mode_link.extra_telemetry(self, now)]
         for i, ln in enumerate(self.links):
             for m in ln.params.tick(now):
                 out.append(Out(i, m))
@@ -511,7 +515,8 @@ class MavlinkVehicle:
     def _on_attitude_target(self, msg: Any, now: float, link: int) -> list[Out]:
         if not self._for_us(msg):
             return []
-        if not self.ap.attitude_target(now, msg.type_mask, msg.q, msg.body_yaw_rate):
+        if not self.ap.attitude_target(now, msg.type_mask, msg.q, msg.body_yaw_rate, msg.thrust,
+                                       (msg.body_roll_rate, msg.body_pitch_rate), thrust_body_of(msg)):
             self.counters["setpoint_bad"] += 1
         return []
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 
 from ..mavlink.param_server import INT32, REAL32, ParamStore
+from ..model.geometry import effectiveness_matrix
 from ..model.vehicle import VehicleConfig
 
 __all__ = ["build_param_store", "CONTROLLER_SOURCES"]
@@ -53,6 +54,8 @@ def build_param_store(vehicle: VehicleConfig, *, sysid: int, speedup: float, con
     """
     lim = vehicle.limits
     ro = _read_only
+    eff = effectiveness_matrix(vehicle)
+    hover_thrust = float(vehicle.mass * vehicle.gravity / -(eff[2] * vehicle.f_max).sum())
     s = ParamStore()
     d = s.declare
     # ---- identity and airframe (QGC: SYS_AUTOSTART != 0 means "airframe set up")
@@ -67,15 +70,53 @@ def build_param_store(vehicle: VehicleConfig, *, sysid: int, speedup: float, con
     d("CAL_MAG0_ID", INT32, 197388, description="simulated magnetometer device id", on_change=ro)
     d("CAL_MAG1_ID", INT32, 0, description="second magnetometer (none)", on_change=ro)
     d("CAL_MAG2_ID", INT32, 0, description="third magnetometer (none)", on_change=ro)
-    # ---- RC (there is no RC in the SITL; published so QGC's radio page has values)
-    d("COM_RC_IN_MODE", INT32, 4, min=0, max=4, description="stick input disabled: no RC needed to arm")
+    # ---- RC: no radio in the SITL; a MAVLink joystick (MANUAL_CONTROL) flies the manual modes (fahex_sitl.sitl.manual)
+    d("COM_RC_IN_MODE", INT32, 3, min=0, max=4,
+      description="stick input: 0 RC only (none here: MANUAL_CONTROL ignored), 1 joystick, 2/3 RC or joystick "
+                  "(PX4 default 3), 4 disabled (MANUAL_CONTROL ignored)")
     for name, ch in (("RC_MAP_ROLL", 1), ("RC_MAP_PITCH", 2), ("RC_MAP_THROTTLE", 3), ("RC_MAP_YAW", 4),
                      ("RC_MAP_FLAPS", 0), ("RC_MAP_AUX1", 0), ("RC_MAP_AUX2", 0)):
         d(name, INT32, ch, min=0, max=18, description="RC channel mapping (unused in the SITL)")
     for i in range(1, 7):
         d(f"COM_FLTMODE{i}", INT32, -1, min=-1, max=20, description="RC flight mode slot (unused)")
-    d("COM_RC_LOSS_T", REAL32, 0.5, min=0.0, max=35.0, unit="s", description="RC loss timeout (no RC: unused)")
-    d("NAV_RCL_ACT", INT32, 2, min=0, max=6, description="RC loss action (no RC: unused)")
+    d("COM_RC_LOSS_T", REAL32, 0.5, min=0.0, max=35.0, unit="s",
+      description="manual control (MANUAL_CONTROL) loss timeout, wall clock")
+    d("NAV_RCL_ACT", INT32, 2, min=0, max=6,
+      description="manual control loss action: 0 none, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm")
+    d("COM_RCL_EXCEPT", INT32, 0, min=0, max=7,
+      description="modes without the manual control loss action: bit 0 Mission, 1 Hold, 2 Offboard")
+    d("MAN_ARM_GESTURE", INT32, 1, min=0, max=1,
+      description="1: throttle low + yaw right arms, yaw left disarms (manual modes)")
+    d("COM_RC_ARM_HYST", INT32, 1000, min=100, max=1500, unit="ms", description="arm/disarm gesture hold time")
+    # ---- manual modes (PX4 FlightTaskManualPosition / ManualAltitude / Stabilized)
+    d("MPC_HOLD_DZ", REAL32, 0.1, min=0.0, max=1.0, unit="", description="stick deadzone")
+    d("MPC_XY_MAN_EXPO", REAL32, 0.6, min=0.0, max=1.0, unit="", description="roll/pitch stick expo")
+    d("MPC_Z_MAN_EXPO", REAL32, 0.6, min=0.0, max=1.0, unit="", description="throttle stick expo")
+    d("MPC_YAW_EXPO", REAL32, 0.6, min=0.0, max=1.0, unit="", description="yaw stick expo")
+    d("MPC_VEL_MANUAL", REAL32, float(lim.max_speed_h), min=0.5, max=float(lim.max_speed_h), unit="m/s",
+      description="Position mode: full-stick horizontal speed (PX4 10 m/s; capped by the vehicle limit)")
+    d("MPC_MAN_TILT_MAX", REAL32, 35.0, min=1.0, max=90.0, unit="deg",
+      description="Altitude/Stabilized: full-stick tilt (at most MPC_TILTMAX_AIR)")
+    d("MPC_MAN_Y_MAX", REAL32, 150.0, min=0.0, max=400.0, unit="deg/s",
+      description="full-stick yaw rate (the cascade limits it to MPC_YAWRAUTO_MAX)")
+    d("MPC_MANTHR_MIN", REAL32, 0.08, min=0.0, max=1.0, unit="", description="Stabilized: thrust at low stick")
+    d("MPC_THR_MAX", REAL32, 1.0, min=0.0, max=1.0, unit="", description="Stabilized: thrust at full stick")
+    d("MPC_THR_HOVER", REAL32, round(hover_thrust, 4), min=0.0, max=1.0, unit="", on_change=ro,
+      description="hover thrust, normalised to the largest collective thrust (a vehicle property)")
+    # ---- orbit (PX4 FlightTaskOrbit) and follow target (FlightTaskAutoFollowTarget)
+    d("MC_ORBIT_RAD_MAX", REAL32, 1000.0, min=1.0, max=10000.0, unit="m", description="largest orbit radius")
+    d("MC_ORBIT_YAW_MOD", INT32, 0, min=0, max=4,
+      description="orbit yaw when DO_ORBIT param3 is NaN: 0 to the centre, 1 initial, 2 free, 3 tangent, 4 stick")
+    d("FLW_TGT_HT", REAL32, 8.0, min=1.0, max=100.0, unit="m", description="follow target: height")
+    d("FLW_TGT_DST", REAL32, 8.0, min=1.0, max=100.0, unit="m", description="follow target: horizontal distance")
+    d("FLW_TGT_FA", REAL32, 180.0, min=-180.0, max=180.0, unit="deg",
+      description="follow target: angle from the target's course, clockwise (180 behind)")
+    d("FLW_TGT_ALT_M", INT32, 0, min=0, max=2,
+      description="follow target height: 0 above home, 1 above terrain (flat: as 0), 2 above the target")
+    d("FLW_TGT_MAX_VEL", REAL32, 5.0, min=0.0, max=20.0, unit="m/s",
+      description="follow target: most the vehicle's speed exceeds the target's")
+    d("FLW_TGT_RS", REAL32, 0.1, min=0.0, max=1.0, unit="",
+      description="follow target: responsiveness (0 raw target position, near 1 smoothed)")
     # ---- battery
     d("BAT1_SOURCE", INT32, 0, min=-1, max=2, description="battery source: power module (simulated)")
     d("COM_LOW_BAT_ACT", INT32, 0, min=0, max=3,

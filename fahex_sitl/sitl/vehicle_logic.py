@@ -87,6 +87,7 @@ from ..mission.items import INT32_MAX, Mission, MissionItem
 from ..model import layout as L
 from ..model.rotation import quat_to_euler
 from ..model.wind import WindConfig
+from . import attitude_offboard as AO
 from .geo import GeoPoint, LocalFrame
 from .geofence import Geofence
 
@@ -108,8 +109,9 @@ YAW_ACCEPT_RAD = math.radians(10.0)
 SETPOINT_FRESH_S = 0.5    # wall s: an offboard setpoint this recent means "streaming" (entry condition)
 MAX_DO_ITEMS = 256        # DO items executed in one update (a DO_JUMP loop without nav items ends here)
 
-_PX4_MAIN_POSCTL, _PX4_MAIN_AUTO, _PX4_MAIN_OFFBOARD = 3, 4, 6
-_SUB_TAKEOFF, _SUB_LOITER, _SUB_MISSION, _SUB_RTL, _SUB_LAND = 2, 3, 4, 5, 6
+_PX4_MAIN_ALTCTL, _PX4_MAIN_POSCTL, _PX4_MAIN_AUTO, _PX4_MAIN_OFFBOARD, _PX4_MAIN_STABILIZED = 2, 3, 4, 6, 7
+_SUB_TAKEOFF, _SUB_LOITER, _SUB_MISSION, _SUB_RTL, _SUB_LAND, _SUB_FOLLOW = 2, 3, 4, 5, 6, 8
+_SUB_ORBIT = 1   # POSCTL.ORBIT
 
 
 class FlightMode(enum.Enum):
@@ -122,6 +124,14 @@ class FlightMode(enum.Enum):
     LAND = "Land"
     OFFBOARD = "Offboard"
     POSITION = "Position"
+    ALTITUDE = "Altitude"
+    STABILIZED = "Stabilized"
+    ORBIT = "Orbit"
+    FOLLOW_TARGET = "Follow target"
+
+
+#: Modes flown from MANUAL_CONTROL sticks (:mod:`fahex_sitl.sitl.manual`).
+MANUAL_MODES = frozenset({FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED})
 
 
 #: (main_mode, sub_mode) of each mode (``px4_custom_mode.h``).
@@ -133,6 +143,10 @@ MODE_CODES: dict[FlightMode, tuple[int, int]] = {
     FlightMode.LAND: (_PX4_MAIN_AUTO, _SUB_LAND),
     FlightMode.OFFBOARD: (_PX4_MAIN_OFFBOARD, 0),
     FlightMode.POSITION: (_PX4_MAIN_POSCTL, 0),
+    FlightMode.ALTITUDE: (_PX4_MAIN_ALTCTL, 0),
+    FlightMode.STABILIZED: (_PX4_MAIN_STABILIZED, 0),
+    FlightMode.ORBIT: (_PX4_MAIN_POSCTL, _SUB_ORBIT),
+    FlightMode.FOLLOW_TARGET: (_PX4_MAIN_AUTO, _SUB_FOLLOW),
 }
 
 
@@ -147,7 +161,9 @@ def mode_from_px4(main: int, sub: int) -> FlightMode | None:
     if main == _PX4_MAIN_OFFBOARD:
         return FlightMode.OFFBOARD
     if main == _PX4_MAIN_POSCTL:
-        return FlightMode.POSITION if sub in (0,) else None
+        return {0: FlightMode.POSITION, _SUB_ORBIT: FlightMode.ORBIT}.get(sub)
+    if main in (_PX4_MAIN_ALTCTL, _PX4_MAIN_STABILIZED):
+        return FlightMode.ALTITUDE if main == _PX4_MAIN_ALTCTL else FlightMode.STABILIZED
     if main == _PX4_MAIN_AUTO:
         for mode, code in MODE_CODES.items():
             if code == (main, sub):
@@ -166,6 +182,8 @@ def base_mode_flags(mode: FlightMode, armed: bool) -> int:
     f = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     if mode == FlightMode.POSITION:
         f |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
+    elif mode in MANUAL_MODES:
+        f |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
     else:
         f |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
     if armed:
@@ -414,14 +432,16 @@ class Autopilot:
         # offboard
         self._sp: _Setpoint | None = None
         self._sp_wall = -math.inf
-        self._att: tuple[float, float, float | None] | None = None
+        self._att: AO.AttitudeTarget | None = None
         self._att_wall = -math.inf
         self._att_active = False
-        self._att_rate = 0.0
         self._events: list[Event] = []
         self._param_rev = -1
         self.state = self._sense()
         self._apply_params()
+        from .flight_tasks import make_tasks   # here: the task modules import this one
+        self.tasks = make_tasks(self)          # FlightMode -> task (enter / update / leave / can_enter)
+        self.manual = self.tasks[FlightMode.POSITION].sticks
 
     # ---- state ---------------------------------------------------------------------------------------------------
     @property
@@ -568,6 +588,8 @@ class Autopilot:
             self._item = None
         if prev == FlightMode.OFFBOARD and mode != FlightMode.OFFBOARD:
             self._release_attitude()
+        if prev in self.tasks and mode != prev:
+            self.tasks[prev].leave()
         self.mode = mode
         self._phase = ""
         if mode != prev:
@@ -577,7 +599,9 @@ class Autopilot:
         self._enter(mode)
 
     def _enter(self, mode: FlightMode) -> None:
-        if mode in (FlightMode.HOLD, FlightMode.POSITION):
+        if mode in self.tasks:
+            self.tasks[mode].enter()
+        elif mode == FlightMode.HOLD:
             self._hold_here()
         elif mode == FlightMode.TAKEOFF:
             self._phase = "wait"
@@ -610,6 +634,10 @@ class Autopilot:
             return _denied("Land: already landed")
         if mode == FlightMode.OFFBOARD and not self._setpoint_fresh():
             return _denied("Offboard: no setpoints streaming")
+        if mode in self.tasks:
+            refused = self.tasks[mode].can_enter()
+            if refused:
+                return _denied(refused)
         if mode == FlightMode.TAKEOFF:
             self._set_takeoff_target(float(self.params["MIS_TAKEOFF_ALT"]))
             self._takeoff_yaw = None
@@ -630,6 +658,8 @@ class Autopilot:
                 return _denied("Arming denied: no valid mission")
             if self.mode == FlightMode.OFFBOARD and not self._setpoint_fresh():
                 return _denied("Arming denied: no offboard setpoints")
+            if self.mode in self.tasks and self.tasks[self.mode].can_enter():
+                return _denied(f"Arming denied: {self.tasks[self.mode].can_enter()}")
             if not self.state.on_ground and self.agl > TAKEOFF_DETECT_M:
                 return _denied("Arming denied: not on the ground")
         self.loop.arm(True)
@@ -645,6 +675,8 @@ class Autopilot:
             self._mission_enter()
         elif self.mode == FlightMode.OFFBOARD:
             self._apply_setpoint()
+        elif self.mode in self.tasks:
+            self.tasks[self.mode].enter()
         else:
             self._hold_here()
         return _OK
@@ -658,7 +690,8 @@ class Autopilot:
         self.loop.arm(False)
         self._emit(ArmedChanged(False))
         self._say("Disarmed" + (f": {reason}" if reason else (" (forced)" if force else "")))
-        if self.mode in (FlightMode.RTL, FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.MISSION):
+        if self.mode in (FlightMode.RTL, FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.MISSION, FlightMode.ORBIT,
+                         FlightMode.FOLLOW_TARGET):
             self._set_mode(FlightMode.HOLD)
         return _OK
 
@@ -1129,24 +1162,18 @@ class Autopilot:
             self._apply_setpoint()
         return True
 
-    def attitude_target(self, wall: float, type_mask: int, q, body_yaw_rate: float) -> bool:
-        """SET_ATTITUDE_TARGET: roll/pitch held independently of position; heading as yaw target. Returns False when
-        the quaternion is invalid."""
-        ignore = int(type_mask)
-        if not ignore & 128:
-            qa = np.asarray(q, dtype=float)
-            nq = float(np.linalg.norm(qa))
-            if not (math.isfinite(nq) and nq > 1e-6):
-                return False
-            qa = qa / nq
-            roll, pitch, yaw = quat_to_euler(float(qa[0]), float(qa[1]), float(qa[2]), float(qa[3]))
-            tilt = math.radians(float(self.params["MPC_TILTMAX_AIR"]))
-            self._att = (min(max(roll, -tilt), tilt), min(max(pitch, -tilt), tilt), yaw)
-        elif not ignore & 4 and math.isfinite(body_yaw_rate):
-            self._att = (self._att[0], self._att[1], None) if self._att else (0.0, 0.0, None)
-            self._att_rate = float(body_yaw_rate)
-        else:
+    def attitude_target(self, wall: float, type_mask: int, q, body_yaw_rate: float, thrust: float = math.nan,
+                        body_rates=(math.nan, math.nan), thrust_body=None) -> bool:
+        """SET_ATTITUDE_TARGET (:mod:`fahex_sitl.sitl.attitude_offboard`): attitude or body rates, and collective
+        or 3D body thrust; without thrust, roll/pitch are held independently of the position targets. Returns False
+        when the target is invalid (dropped)."""
+        tilt = math.radians(float(self.params["MPC_TILTMAX_AIR"]))
+        tgt = AO.parse(type_mask, q, body_rates, body_yaw_rate, thrust, thrust_body, tilt, self._att)
+        if tgt is None:
+            return False
+        if tgt is AO.NOTHING:
             return True
+        self._att = tgt
         self._att_wall = wall
         if self.mode == FlightMode.OFFBOARD and self.armed:
             self._apply_attitude()
@@ -1163,21 +1190,19 @@ class Autopilot:
             self._apply_attitude()
 
     def _apply_attitude(self) -> None:
-        roll, pitch, yaw = self._att
-        self.loop.attitude(roll, pitch)
+        AO.apply(self, self._att)
         self._att_active = True
-        if yaw is not None:
-            self._command(yaw=yaw)
-        else:
-            self._command(yaw_rate=self._att_rate)
 
     def _release_attitude(self) -> None:
         if self._att_active:
-            self.loop.attitude(None)
+            AO.release(self.loop)
             self._att_active = False
 
-    def _update_offboard(self) -> None:
+    def _update_offboard(self, dt: float = 0.0) -> None:
         loss = float(self.params["COM_OF_LOSS_T"])
+        if self._att_active and self._att is not None and self._att.rates:
+            AO.integrate_rates(self._att, dt, math.radians(float(self.params["MPC_TILTMAX_AIR"])))
+            self._apply_attitude()
         if self._att_active and self._wall - self._att_wall > loss:
             self._release_attitude()
         if self._wall - max(self._sp_wall, self._att_wall) > loss:
@@ -1317,7 +1342,10 @@ class Autopilot:
         elif mode == FlightMode.MISSION:
             self._update_mission()
         elif mode == FlightMode.OFFBOARD:
-            self._update_offboard()
+            self._update_offboard(dt)
+        elif mode in self.tasks:
+            self.tasks[mode].update(dt)
+        self.manual.update_loss()
         self._update_link_loss()
         self._update_geofence()
         self._update_disarm()
