@@ -240,6 +240,8 @@ async def _attitude_offboard(sitl) -> dict:
             q = [1.0, 0.0, 0.0, 0.0]
             mask = 0b00100111                               # rates ignored, THRUST_BODY_SET
             frame = attitude_target_frame(conn.mav, mask, q, 0.0, (0.01, 0.0, -hover))
+            while conn.recv_match(blocking=False) is not None:    # what was buffered while MAVSDK flew
+                pass
             conn.write(frame)
             conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
             t_end = time.monotonic() + 4.0 / SPEEDUP
