@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import asyncio
 import math
-import struct
 import time
 
 import pytest
 
 from sitl_helpers import mavlink, warm_numba_cache
+from test_flight_modes import attitude_target_frame
 
 pytestmark = pytest.mark.slow
 
@@ -183,18 +183,6 @@ def test_orbit_and_follow_me_with_mavsdk(fahex_sitl):
 
 
 # ---- attitude offboard ---------------------------------------------------------------------------------------------
-def attitude_target_frame(mav, type_mask: int, q, thrust: float, thrust_body) -> bytes:
-    """A MAVLink 2 SET_ATTITUDE_TARGET with the ``thrust_body`` extension (pymavlink 2.4's dialect lacks it)."""
-    m = mavlink.MAVLink_set_attitude_target_message(0, 1, 1, type_mask, q, 0, 0, 0, thrust)
-    buf = bytearray(m.pack(mav))
-    payload = bytes(buf[10:-2]).ljust(39, b"\0") + struct.pack("<3f", *thrust_body)
-    header = bytearray(buf[:10])
-    header[1] = len(payload)
-    crc = mavlink.x25crc(bytes(header[1:]) + payload)
-    crc.accumulate([mavlink.MAVLink_set_attitude_target_message.crc_extra])
-    return bytes(header) + payload + struct.pack("<H", crc.crc)
-
-
 async def _attitude_offboard(sitl) -> dict:
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.offboard import OffboardAsync
