@@ -23,8 +23,15 @@ Return   AUTO.RTL (4, 5)       climb to max(RTL_RETURN_ALT, current), fly home, 
 Land     AUTO.LAND (4, 6)      descend in place (MPC_LAND_SPEED below MPC_LAND_ALT2), land, disarm
 Offboard OFFBOARD (6, 0)       follow SET_POSITION_TARGET_* / SET_ATTITUDE_TARGET; entry DENIED unless
                                setpoints are arriving; Hold after COM_OF_LOSS_T without them
-Position POSCTL (3, 0)         there is no RC in the SITL: behaves as Hold
+Position POSCTL (3, 0)         MANUAL_CONTROL sticks: velocity, climb rate, yaw rate (:mod:`.manual`)
+Altitude ALTCTL (2, 0)         sticks: tilt (no lateral force), climb rate, yaw rate (:mod:`.manual`)
+Stabil.  STABILIZED (7, 0)     sticks: tilt and collective thrust (:mod:`.manual`)
+Orbit    POSCTL.ORBIT (3, 1)   MAV_CMD_DO_ORBIT: circle a centre (:mod:`.orbit`)
+Follow   AUTO.FOLLOW (4, 8)    FOLLOW_TARGET: fly at FLW_TGT_DST / _HT / _FA from the target (:mod:`.follow_target`)
 ======== ===================== ================================================================================
+
+The last five live in their own modules as tasks (:mod:`fahex_sitl.sitl.flight_tasks`); docs/mavlink.md describes
+them.
 
 Landed detector
     The vehicle is *airborne* once armed and more than 0.3 m above the ground; it has *landed* when the model
@@ -56,10 +63,10 @@ Mission executor (PX4 semantics, seq 0 is a real item)
 Offboard (MAVLINK.md §9)
     Position targets in LOCAL_NED (1), LOCAL_OFFSET_NED (7), BODY_NED (8: velocities rotated by the heading),
     BODY_OFFSET_NED (9) and BODY_FRD (12, as 9), or global (5 AMSL, 6 and 11 above home), honouring ``type_mask``
-    per axis group: position, else velocity, else hold. Accelerations are ignored. ``SET_ATTITUDE_TARGET`` holds roll
-    and pitch **independently of position** (fully actuated: the position loop keeps working with lateral force);
-    its thrust is ignored (height comes from the position targets), its heading becomes the yaw target; it lapses
-    after COM_OF_LOSS_T without a new one.
+    per axis group: position, else velocity, else hold. Accelerations are ignored. ``SET_ATTITUDE_TARGET``
+    (:mod:`fahex_sitl.sitl.attitude_offboard`): attitude or body rates with collective thrust or ``thrust_body``
+    (direct body force); with the throttle ignored, roll and pitch are held **independently of position** (fully
+    actuated: the position loop keeps working with lateral force); it lapses after COM_OF_LOSS_T without a new one.
 GCS link loss (MAVLINK.md §11)
     Off by default (``NAV_DLL_ACT`` 0). With 1/2/3, once a GCS heartbeat has been seen, losing them for
     ``COM_DL_LOSS_T`` s (wall) while flying switches to Hold/Return/Land, once per loss, with a STATUSTEXT.
