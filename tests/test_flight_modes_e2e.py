@@ -19,7 +19,7 @@ pytestmark = pytest.mark.slow
 
 mavsdk = pytest.importorskip("mavsdk")
 
-SPEEDUP = 5.0        # simulated s per wall s: the target of follow_me moves on the wall clock times this
+SPEEDUP = 10.0       # simulated s per wall s (the follow_me target moves on the wall clock times this)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -99,8 +99,15 @@ async def _orbit_then_follow(sitl) -> dict:
         st = await asyncio.to_thread(conn.recv_match, type="ORBIT_EXECUTION_STATUS", blocking=True, timeout=10)
         res["status"] = st
         res["mode_orbit"] = await asyncio.to_thread(_custom_mode, conn)
+        c = res["center_ned"]
+
+        async def on_circle():     # the approach (straight to the nearest circle point) is over
+            p = (await _first(telemetry.subscribe_position_velocity_ned())).position
+            return abs(math.hypot(p.north_m - c.north_m, p.east_m - c.east_m) - 8.0) < 0.3
+        await _until(on_circle, 60.0)
+        await asyncio.sleep(5.0 / SPEEDUP)              # the tangential speed builds up at MPC_ACC_HOR
         samples = []
-        t_end = time.monotonic() + 40.0 / SPEEDUP      # 40 simulated s: the approach, then most of a circle
+        t_end = time.monotonic() + 25.0 / SPEEDUP      # 25 simulated s: most of a circle (33.5 s at 1.5 m/s)
         while time.monotonic() < t_end:
             pv = await _first(telemetry.subscribe_position_velocity_ned())
             att = await _first(telemetry.subscribe_attitude_euler())
@@ -118,7 +125,7 @@ async def _orbit_then_follow(sitl) -> dict:
         k_lon = 1.0 / (111_319.5 * math.cos(math.radians(lat0)))
         t0 = time.monotonic()
         east = 0.0
-        while (dt := time.monotonic() - t0) < 50.0 / SPEEDUP:       # 50 simulated s of target motion
+        while (dt := time.monotonic() - t0) < 30.0 / SPEEDUP:       # 30 simulated s of target motion
             east = speed * dt * SPEEDUP
             try:
                 await follow.set_target_location(TargetLocation(lat0, lon0 + east * k_lon,
@@ -126,10 +133,13 @@ async def _orbit_then_follow(sitl) -> dict:
             except Exception:   # NotActive until MAVSDK has seen the Follow target heartbeat
                 pass
             await asyncio.sleep(0.05)
-        t_end = time.monotonic() + 10.0 / SPEEDUP       # the target stops: its course (east) is kept
+        t_end = time.monotonic() + 30.0                 # the target stops: its course (east) is kept
         while time.monotonic() < t_end:
             await follow.set_target_location(TargetLocation(lat0, lon0 + east * k_lon, home.absolute_altitude_m,
                                                             0.0, 0.0, 0.0))
+            v = await _first(telemetry.subscribe_velocity_ned())
+            if time.monotonic() - t_end > -29.0 and math.hypot(v.north_m_s, v.east_m_s) < 0.05:
+                break                                   # settled (at least 1 wall s after the stop)
             await asyncio.sleep(0.05)
         res["mode_follow"] = (await _first(telemetry.subscribe_flight_mode()))
         pv = await _first(telemetry.subscribe_position_velocity_ned())
@@ -152,11 +162,12 @@ def test_orbit_and_follow_me_with_mavsdk(fahex_sitl):
     assert st.z == pytest.approx(488.0 + 12.0, abs=0.01)
     assert res["mode_orbit"] == (3 << 16) | (1 << 24)                         # PX4 POSCTL.ORBIT
     c = res["center_ned"]
-    late = [s for s in res["orbit"][len(res["orbit"]) // 2:]]
+    late = res["orbit"]
+    assert len(late) > 10
     for pv, att in late:                                                      # on the circle, at 12 m
         p = pv.position
         d = math.hypot(p.north_m - c.north_m, p.east_m - c.east_m)
-        assert d == pytest.approx(8.0, abs=0.6)            # radial correction (r - d) per s, PX4's; measured < 0.1
+        assert d == pytest.approx(8.0, abs=0.3)            # radial correction (r - d) per s, PX4's; measured < 0.05
         assert -p.down_m == pytest.approx(12.0, abs=0.3)   # the altitude loop's spread in this test: < 0.05 m
         v = pv.velocity
         assert math.hypot(v.north_m_s, v.east_m_s) == pytest.approx(1.5, abs=0.3)
@@ -188,7 +199,7 @@ async def _attitude_offboard(sitl) -> dict:
     from mavsdk.asyncio.plugins.offboard import OffboardAsync
     from mavsdk.asyncio.plugins.param import ParamAsync
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-    from mavsdk.plugins.offboard import Attitude
+    from mavsdk.plugins.offboard import Attitude, AttitudeRate
 
     conn = sitl.connect()
     sdk, system = await _connect(sitl.mavsdk_url)
@@ -214,9 +225,18 @@ async def _attitude_offboard(sitl) -> dict:
         await _until(slow, 20.0)
         roll = 5.0
         await offboard.set_attitude(Attitude(roll, 0.0, 0.0, hover / math.cos(math.radians(roll))))
-        await asyncio.sleep(6.0 / SPEEDUP)
+
+        async def drifting():
+            return (await _first(telemetry.subscribe_velocity_ned())).east_m_s > 1.0
+        await _until(drifting, 30.0)
         res["rolled"] = (await _first(telemetry.subscribe_attitude_euler()), await _first(
             telemetry.subscribe_velocity_ned()))
+        await offboard.set_attitude_rate(AttitudeRate(-2.5, 0.0, 0.0, hover))   # body rates: back to level
+
+        async def levelled():
+            return (await _first(telemetry.subscribe_attitude_euler())).roll_deg < 0.5
+        await _until(levelled, 30.0)
+        res["levelled"] = True
         await offboard.stop()                                                     # MAVSDK: Hold
         await asyncio.sleep(6.0 / SPEEDUP)
         res["after_stop"] = (await _first(telemetry.subscribe_flight_mode()),
@@ -232,10 +252,10 @@ async def _attitude_offboard(sitl) -> dict:
                 pass
             conn.write(frame)
             conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
-            t_end = time.monotonic() + 4.0 / SPEEDUP
+            t_end = time.monotonic() + 10.0              # until 2 m/s gained (2 s at 1 m/s^2, less drag)
             v0 = None
             tilt = 0.0
-            while time.monotonic() < t_end:
+            while time.monotonic() < t_end and not (out.get("dvx", 0.0) > 2.0 and "ack" in out):
                 conn.write(frame)
                 m = conn.recv_match(type=["LOCAL_POSITION_NED", "ATTITUDE", "COMMAND_ACK"], blocking=True,
                                     timeout=1)
@@ -266,7 +286,8 @@ def test_attitude_offboard_with_mavsdk_and_thrust_body(fahex_sitl):
     assert res["climbed"]                              # 1.3 x hover thrust takes off in Offboard
     att, vel = res["rolled"]
     assert att.roll_deg == pytest.approx(5.0, abs=0.5) and abs(att.pitch_deg) < 0.5
-    assert vel.east_m_s > 1.0            # g tan 5 deg = 0.86 m/s^2 for 6 s, less drag: the tilt accelerates it east
+    assert vel.east_m_s > 1.0 and abs(vel.north_m_s) < 0.2   # g tan 5 deg = 0.86 m/s^2: the tilt accelerates it east
+    assert res["levelled"]                                   # set_attitude_rate: -2.5 deg/s took the roll to 0
     mode, vel = res["after_stop"]
     assert mode == FlightMode.HOLD and abs(vel.down_m_s) < 0.3
     body = res["body"]
@@ -307,20 +328,34 @@ async def _manual(sitl) -> dict:
             return (await _first(telemetry.subscribe_position())).relative_altitude_m > 6.0
         await _until(up, 30.0)
         sticks[:] = [1.0, 0.0, 0.5, 0.0]                  # pitch forward, throttle centred: north, height held
-        await asyncio.sleep(8.0 / SPEEDUP)
+
+        async def fast():
+            return (await _first(telemetry.subscribe_velocity_ned())).north_m_s > 4.5
+        await _until(fast, 30.0)
         res["pos_fwd"] = (await _first(telemetry.subscribe_velocity_ned()),
                           await _first(telemetry.subscribe_attitude_euler()))
         sticks[:] = [0.0, 0.0, 0.5, 0.0]
-        await asyncio.sleep(12.0 / SPEEDUP)
+
+        async def stopped():
+            v = await _first(telemetry.subscribe_velocity_ned())
+            return math.hypot(v.north_m_s, v.east_m_s) < 0.1
+        await _until(stopped, 30.0)
+        await asyncio.sleep(3.0 / SPEEDUP)
         res["pos_hold"] = await _first(telemetry.subscribe_velocity_ned())
         await manual.start_altitude_control()
         res["mode_alt"] = await _first(telemetry.subscribe_flight_mode())
         sticks[:] = [0.0, 0.5, 0.5, 0.0]                  # half roll right: tilt 15 deg, accelerates east
-        await asyncio.sleep(4.0 / SPEEDUP)
+
+        async def rolled():
+            return (await _first(telemetry.subscribe_velocity_ned())).east_m_s > 1.0
+        await _until(rolled, 30.0)
         res["alt_roll"] = (await _first(telemetry.subscribe_attitude_euler()),
                            await _first(telemetry.subscribe_velocity_ned()))
         sticks[:] = [0.0, 0.0, 0.5, 0.0]
-        await asyncio.sleep(6.0 / SPEEDUP)
+
+        async def level():
+            return abs((await _first(telemetry.subscribe_attitude_euler())).roll_deg) < 1.0
+        await _until(level, 30.0)
         h0 = (await _first(telemetry.subscribe_position())).relative_altitude_m
         conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 7, 0, 0, 0, 0, 0)   # Stabilized
         await asyncio.sleep(3.0 / SPEEDUP)
@@ -349,15 +384,15 @@ def test_manual_control_with_mavsdk(fahex_sitl):
     res = asyncio.run(asyncio.wait_for(_manual(sitl), 180.0))
     assert res["mode_pos"] == FlightMode.POSCTL
     vel, att = res["pos_fwd"]
-    # full stick: MPC_VEL_MANUAL (5 m/s, the vehicle limit) reached at MPC_ACC_HOR 1 m/s^2 within 8 s; level
-    assert vel.north_m_s > 4.0 and abs(vel.east_m_s) < 0.2 and abs(vel.down_m_s) < 0.3
+    # full stick: toward MPC_VEL_MANUAL (5 m/s, the vehicle limit) at MPC_ACC_HOR 1 m/s^2, height held, level
+    assert vel.north_m_s > 4.5 and abs(vel.east_m_s) < 0.2 and abs(vel.down_m_s) < 0.3
     assert abs(att.pitch_deg) < 2.0                    # fully actuated: lateral force, no bank
     v = res["pos_hold"]
     assert math.hypot(v.north_m_s, v.east_m_s) < 0.3  # sticks centred: braked (8 m at 1 m/s^2) and holding
     assert res["mode_alt"] == FlightMode.ALTCTL
     att, vel = res["alt_roll"]
     assert att.roll_deg == pytest.approx(15.0, abs=1.5)   # 0.5 of MPC_MAN_TILT_MAX (35) capped by MPC_TILTMAX_AIR 30
-    assert vel.east_m_s > 1.0                              # g tan 15 deg = 2.6 m/s^2: it accelerates east
+    assert vel.east_m_s > 1.0 and abs(vel.north_m_s) < 0.3  # g tan 15 deg = 2.6 m/s^2: it accelerates east
     assert res["mode_stab"] == FlightMode.STABILIZED
     # throttle centred = MPC_THR_HOVER: the climb rate stays small for 3 s (drag-free open loop)
     assert abs(res["stab_vz"]) < 0.5
