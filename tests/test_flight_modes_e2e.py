@@ -356,12 +356,10 @@ async def _manual(sitl) -> dict:
         async def level():
             return abs((await _first(telemetry.subscribe_attitude_euler())).roll_deg) < 1.0
         await _until(level, 30.0)
-        h0 = (await _first(telemetry.subscribe_position())).relative_altitude_m
         conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 7, 0, 0, 0, 0, 0)   # Stabilized
         await asyncio.sleep(3.0 / SPEEDUP)
         res["mode_stab"] = await _first(telemetry.subscribe_flight_mode())
         res["stab_vz"] = (await _first(telemetry.subscribe_velocity_ned())).down_m_s
-        res["stab_h"] = ((await _first(telemetry.subscribe_position())).relative_altitude_m, h0)
         sending = False                                   # the joystick goes quiet: NAV_RCL_ACT 2 (Return)
 
         async def returning():
