@@ -177,6 +177,7 @@ class ManualTask:
 
     def leave(self) -> None:
         AO.release(self.ap.loop)
+        self.ap.loop.set_speed_limit(self.ap._speed_h)   # Position mode's MPC_VEL_MANUAL ends with it
 
     def update(self, dt: float) -> None:
         ap = self.ap
