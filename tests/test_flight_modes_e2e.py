@@ -191,6 +191,15 @@ def test_orbit_and_follow_me_with_mavsdk(fahex_sitl):
     assert p.east_m - target_e == pytest.approx(0.0, abs=0.5)
     assert abs(((att.yaw_deg - 0.0) + 180.0) % 360.0 - 180.0) < 20.0            # facing the target (north)
     assert sitl.stop() == 0 and sitl.stats.get("handler_errors", 0) == 0
+    # what MAVSDK sent: the AMSL altitude (488 + 12 m) in a frame that names relative altitude
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(sitl.tlog_path))
+    sent = []
+    while (m := log.recv_match(type=["COMMAND_INT", "COMMAND_LONG"])) is not None:
+        if m.command == mavlink.MAV_CMD_DO_ORBIT and m.get_srcSystem() != sitl.sysid:
+            sent.append((m.get_type(), getattr(m, "frame", None), m.z if m.get_type() == "COMMAND_INT" else m.param7))
+    assert sent == [("COMMAND_INT", mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, pytest.approx(500.0))], sent
 
 
 # ---- attitude offboard ---------------------------------------------------------------------------------------------
