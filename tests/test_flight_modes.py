@@ -77,6 +77,12 @@ def test_do_orbit_result_codes_frames_and_direction():
     # NaN radius and speed keep the orbit's; NaN centre keeps the centre while orbiting; radius clipped to >= 1 m
     assert _orbit(b, math.nan, math.nan, 0, 0, math.nan, math.nan, math.nan)[0] == 0
     assert orbit.radius == 6 and orbit.v == -1.5 and np.allclose(orbit.center, center)
+    # yaw behaviour 3: front along the tangent (the velocity's direction)
+    assert _orbit(b, math.nan, math.nan, 3)[0] == 0
+    b.fly(15.0)
+    st = b.ap.state
+    course = math.atan2(st.vel_ned[1], st.vel_ned[0])
+    assert abs(((st.yaw - course) + math.pi) % (2 * math.pi) - math.pi) < math.radians(25)   # heading-loop lag
     assert _orbit(b, 0.2, 0.5)[0] == 0 and orbit.radius == 1.0 and orbit.v == 0.5
     b.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
     assert b.ap.mode == FlightMode.RTL and not of_type(b.fly(2.0), "ORBIT_EXECUTION_STATUS")
@@ -149,6 +155,19 @@ def test_manual_modes_entry_gestures_and_rc_loss_exceptions():
         _sticks(b, z=0, r=1000)
         b.fly(0.1)
     assert b.ap.armed
+    for _ in range(20):                        # throttle up: takes off in Altitude; yaw stick: yaw rate
+        _sticks(b, z=1000, r=1000)
+        b.fly(0.1)
+    assert b.ap.airborne and b.loop.cmd[CL.C_MODE_YAW] == 1
+    assert b.loop.cmd[CL.C_YAWRATE] == pytest.approx(math.radians(150))   # full stick: MPC_MAN_Y_MAX
+    for _ in range(100):                       # centred: height and heading held
+        _sticks(b)
+        b.fly(0.1)
+    assert b.loop.cmd[CL.C_MODE_YAW] == 0 and abs(b.ap.state.vel_ned[2]) < 0.05
+    b.command(M.MAV_CMD_NAV_LAND)
+    b.fly(60.0, until=lambda: not b.ap.airborne)
+    _sticks(b)
+    assert b.command(M.MAV_CMD_DO_SET_MODE, 1, 2, 0)[0] == 0 and b.ap.armed
     for _ in range(120):                       # yaw left: disarm (on the ground)
         _sticks(b, z=0, r=-1000)
         b.fly(0.1)
