@@ -69,19 +69,54 @@ def _custom_mode(conn) -> int:
 
 
 # ---- orbit and follow target: one vehicle ----------------------------------------------------------------------------
-async def _orbit_then_follow(sitl) -> dict:
-    from mavsdk.asyncio.plugins.action import ActionAsync
+async def _follow_me(system, telemetry, here, home, res: dict) -> None:
+    """follow_me: a target moving east at 1.5 m/s, followed from its right (90 deg: south of it), 5 m, 8 m up."""
     from mavsdk.asyncio.plugins.follow_me import FollowMeAsync
     from mavsdk.asyncio.plugins.param import ParamAsync
+    from mavsdk.plugins.follow_me import Config, FollowMeError, TargetLocation
+
+    follow = FollowMeAsync(system)
+    await follow.set_config(Config(8.0, 5.0, 0.1, Config.FollowAltitudeMode.CONSTANT, 5.0, 90.0))
+    param = ParamAsync(system)
+    res["params"] = [await param.get_param_float(n) for n in ("FLW_TGT_HT", "FLW_TGT_DST", "FLW_TGT_FA")]
+    await follow.start()
+    lat0, lon0 = here.latitude_deg, here.longitude_deg
+    speed = 1.5
+    k_lon = 1.0 / (111_319.5 * math.cos(math.radians(lat0)))
+    t0 = time.monotonic()
+    east = 0.0
+    while (dt := time.monotonic() - t0) < 30.0 / SPEEDUP:       # 30 simulated s of target motion
+        east = speed * dt * SPEEDUP
+        try:
+            await follow.set_target_location(TargetLocation(lat0, lon0 + east * k_lon,
+                                                            home.absolute_altitude_m, 0.0, speed, 0.0))
+        except FollowMeError:   # NotActive until MAVSDK has seen the Follow target heartbeat
+            pass
+        await asyncio.sleep(0.05)
+    t_end = time.monotonic() + 30.0                 # the target stops: its course (east) is kept
+    while time.monotonic() < t_end:
+        await follow.set_target_location(TargetLocation(lat0, lon0 + east * k_lon, home.absolute_altitude_m,
+                                                        0.0, 0.0, 0.0))
+        v = await _first(telemetry.subscribe_velocity_ned())
+        if time.monotonic() - t_end > -29.0 and math.hypot(v.north_m_s, v.east_m_s) < 0.05:
+            break                                   # settled (at least 1 wall s after the stop)
+        await asyncio.sleep(0.05)
+    res["mode_follow"] = (await _first(telemetry.subscribe_flight_mode()))
+    pv = await _first(telemetry.subscribe_position_velocity_ned())
+    att = await _first(telemetry.subscribe_attitude_euler())
+    res["follow"] = (pv, att, east)
+
+
+async def _orbit_then_follow(sitl) -> dict:
+    from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
     from mavsdk.plugins.action import OrbitYawBehavior
-    from mavsdk.plugins.follow_me import Config, TargetLocation
 
     conn = sitl.connect()
     sdk, system = await _connect(sitl.mavsdk_url)
     res: dict = {}
     try:
-        action, telemetry, follow = ActionAsync(system), TelemetryAsync(system), FollowMeAsync(system)
+        action, telemetry = ActionAsync(system), TelemetryAsync(system)
         await _healthy(telemetry)
         await action.set_takeoff_altitude(5.0)
         await action.arm()
@@ -115,36 +150,7 @@ async def _orbit_then_follow(sitl) -> dict:
             await asyncio.sleep(0.05)
         res["orbit"] = samples
 
-        # follow me: a target moving east at 1.5 m/s, followed from its right (90 deg: south of it), 5 m, 8 m up
-        await follow.set_config(Config(8.0, 5.0, 0.1, Config.FollowAltitudeMode.CONSTANT, 5.0, 90.0))
-        param = ParamAsync(system)
-        res["params"] = [await param.get_param_float(n) for n in ("FLW_TGT_HT", "FLW_TGT_DST", "FLW_TGT_FA")]
-        await follow.start()
-        lat0, lon0 = here.latitude_deg, here.longitude_deg
-        speed = 1.5
-        k_lon = 1.0 / (111_319.5 * math.cos(math.radians(lat0)))
-        t0 = time.monotonic()
-        east = 0.0
-        while (dt := time.monotonic() - t0) < 30.0 / SPEEDUP:       # 30 simulated s of target motion
-            east = speed * dt * SPEEDUP
-            try:
-                await follow.set_target_location(TargetLocation(lat0, lon0 + east * k_lon,
-                                                                home.absolute_altitude_m, 0.0, speed, 0.0))
-            except Exception:   # NotActive until MAVSDK has seen the Follow target heartbeat
-                pass
-            await asyncio.sleep(0.05)
-        t_end = time.monotonic() + 30.0                 # the target stops: its course (east) is kept
-        while time.monotonic() < t_end:
-            await follow.set_target_location(TargetLocation(lat0, lon0 + east * k_lon, home.absolute_altitude_m,
-                                                            0.0, 0.0, 0.0))
-            v = await _first(telemetry.subscribe_velocity_ned())
-            if time.monotonic() - t_end > -29.0 and math.hypot(v.north_m_s, v.east_m_s) < 0.05:
-                break                                   # settled (at least 1 wall s after the stop)
-            await asyncio.sleep(0.05)
-        res["mode_follow"] = (await _first(telemetry.subscribe_flight_mode()))
-        pv = await _first(telemetry.subscribe_position_velocity_ned())
-        att = await _first(telemetry.subscribe_attitude_euler())
-        res["follow"] = (pv, att, east)
+        await _follow_me(system, telemetry, here, home, res)
     finally:
         await sdk.__aexit__(None, None, None)
         conn.close()
@@ -203,6 +209,36 @@ def test_orbit_and_follow_me_with_mavsdk(fahex_sitl):
 
 
 # ---- attitude offboard ---------------------------------------------------------------------------------------------
+def _body_thrust(conn, hover: float) -> dict:
+    """pymavlink: thrust_body x = 0.01 of the largest thrust, level attitude: a force forward (north), no tilt."""
+    out: dict = {}
+    q = [1.0, 0.0, 0.0, 0.0]
+    mask = 0b00100111                               # rates ignored, THRUST_BODY_SET
+    frame = attitude_target_frame(conn.mav, mask, q, 0.0, (0.01, 0.0, -hover))
+    while conn.recv_match(blocking=False) is not None:    # what was buffered while MAVSDK flew
+        pass
+    conn.write(frame)
+    conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
+    t_end = time.monotonic() + 10.0              # until 2 m/s gained (2 s at 1 m/s^2, less drag)
+    v0 = None
+    tilt = 0.0
+    while time.monotonic() < t_end and not (out.get("dvx", 0.0) > 2.0 and "ack" in out):
+        conn.write(frame)
+        m = conn.recv_match(type=["LOCAL_POSITION_NED", "ATTITUDE", "COMMAND_ACK"], blocking=True,
+                            timeout=1)
+        if m is None:
+            continue
+        if m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_DO_SET_MODE:
+            out["ack"] = m.result
+        elif m.get_type() == "LOCAL_POSITION_NED":
+            v0 = m.vx if v0 is None else v0
+            out["dvx"] = m.vx - v0
+        elif m.get_type() == "ATTITUDE" and v0 is not None:
+            tilt = max(tilt, abs(math.degrees(m.roll)), abs(math.degrees(m.pitch)))
+    out["tilt"] = tilt
+    return out
+
+
 async def _attitude_offboard(sitl) -> dict:
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.offboard import OffboardAsync
@@ -251,35 +287,7 @@ async def _attitude_offboard(sitl) -> dict:
         res["after_stop"] = (await _first(telemetry.subscribe_flight_mode()),
                              await _first(telemetry.subscribe_velocity_ned()))
 
-        # pymavlink: thrust_body x = 0.01 of the largest thrust, level attitude: a force forward (north), no tilt
-        def body_thrust() -> dict:
-            out: dict = {}
-            q = [1.0, 0.0, 0.0, 0.0]
-            mask = 0b00100111                               # rates ignored, THRUST_BODY_SET
-            frame = attitude_target_frame(conn.mav, mask, q, 0.0, (0.01, 0.0, -hover))
-            while conn.recv_match(blocking=False) is not None:    # what was buffered while MAVSDK flew
-                pass
-            conn.write(frame)
-            conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
-            t_end = time.monotonic() + 10.0              # until 2 m/s gained (2 s at 1 m/s^2, less drag)
-            v0 = None
-            tilt = 0.0
-            while time.monotonic() < t_end and not (out.get("dvx", 0.0) > 2.0 and "ack" in out):
-                conn.write(frame)
-                m = conn.recv_match(type=["LOCAL_POSITION_NED", "ATTITUDE", "COMMAND_ACK"], blocking=True,
-                                    timeout=1)
-                if m is None:
-                    continue
-                if m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_DO_SET_MODE:
-                    out["ack"] = m.result
-                elif m.get_type() == "LOCAL_POSITION_NED":
-                    v0 = m.vx if v0 is None else v0
-                    out["dvx"] = m.vx - v0
-                elif m.get_type() == "ATTITUDE" and v0 is not None:
-                    tilt = max(tilt, abs(math.degrees(m.roll)), abs(math.degrees(m.pitch)))
-            out["tilt"] = tilt
-            return out
-        res["body"] = await asyncio.to_thread(body_thrust)
+        res["body"] = await asyncio.to_thread(_body_thrust, conn, hover)
     finally:
         await sdk.__aexit__(None, None, None)
         conn.close()
