@@ -113,6 +113,17 @@ def test_attitude_target_thrust_rates_and_bad_input():
         _send_att(b, 0b10000100, thrust=hover, rates=(0.1, 0.0, 0.0))
         b.fly(0.2)
     assert b.ap._att.roll == pytest.approx(0.2, abs=0.03) and math.degrees(b.ap.state.roll) > 8.0
+    # thrust_body y, level: a force to the right (east), no tilt (0.69 N on 0.666 kg: 1.04 m/s^2 less drag)
+    for _ in range(10):                                  # level first (the rates left it rolled)
+        _send_att(b, 0b00100111, tb=(0.0, 0.0, -hover))
+        b.fly(0.2)
+    ve0 = float(b.ap.state.vel_ned[1])
+    tilt = 0.0
+    for _ in range(10):
+        _send_att(b, 0b00100111, tb=(0.0, 0.01, -hover))
+        b.fly(0.2)
+        tilt = max(tilt, abs(b.ap.state.roll), abs(b.ap.state.pitch))
+    assert float(b.ap.state.vel_ned[1]) - ve0 > 1.5 and math.degrees(tilt) < 1.0
     # throttle ignored: roll held independently of position, the position loops keep the height (no direct force)
     _send_att(b, 0b01000111, q=(1, 0, 0, 0))
     assert b.loop.cmd[CL.C_DIRECT] == 0 and b.loop.cmd[CL.C_ATT_OVR] == 1
