@@ -15,7 +15,8 @@ Commands (COMMAND_LONG and COMMAND_INT, MAVLINK.md §4)
     Each gets exactly one COMMAND_ACK addressed to the sender, at once. Implemented: COMPONENT_ARM_DISARM (force
     21196, QGC 2989), NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE (PX4 layout:
     p2 main, p3 sub), DO_REPOSITION, DO_CHANGE_SPEED, DO_SET_HOME, DO_SET_MISSION_CURRENT, SET_MESSAGE_INTERVAL,
-    GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION; anything else is
+    GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, DO_ORBIT
+    (:mod:`fahex_sitl.sitl.flight_mode_link`, with MANUAL_CONTROL and FOLLOW_TARGET); anything else is
     answered UNSUPPORTED at once. A refusal also sends a STATUSTEXT with the reason. Retries are idempotent: a
     COMMAND_LONG with ``confirmation > 0`` identical (sender, command, params) to one handled in the last
     :data:`DUPLICATE_WINDOW_S` seconds, or an identical COMMAND_INT within 1 s, is answered with the first ACK and not
