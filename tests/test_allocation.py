@@ -1,4 +1,5 @@
-"""Control allocation (DESIGN.md §4, paper Sect. 3.4): bounded WLS by the exact active set, cross-checked by OSQP.
+"""Control allocation (docs/vehicle.md §4, paper Sect. 3.4): bounded WLS by the exact active set, cross-checked by
+OSQP.
 
 Each test states what it verifies. Reference solutions come from the definition of the QP (its KKT conditions,
 computed here with numpy from M, W_v, W_u, γ, f_d) and from scipy's BVLS (``scipy.optimize.lsq_linear``), neither of
@@ -71,7 +72,7 @@ def assert_kkt(alloc: WlsAllocator, v: np.ndarray, f: np.ndarray, f_d: np.ndarra
 def random_wrenches(vehicle, rng: np.random.Generator, n: int) -> np.ndarray:
     """Demands around three operating points: hover (70 %), near-idle thrust (15 %) and near-full thrust (15 %),
     so that lower and upper rotor bounds both bind. Spread per axis: 0.8 N lateral, 2 N vertical, 0.15 N m
-    roll/pitch, 0.4 N m yaw (about half the hover authority of DESIGN.md §2 on each axis)."""
+    roll/pitch, 0.4 N m yaw (about half the hover authority of docs/vehicle.md §2 on each axis)."""
     pick = rng.random(n)[:, None]
     idle = np.array([0.0, 0.0, -2.0, 0.0, 0.0, 0.0])
     full = np.array([0.0, 0.0, -62.0, 0.0, 0.0, 0.0])  # all rotors at 12.24 N give F_z = -69 N
@@ -136,7 +137,7 @@ def test_feasible_wrench_is_reproduced_exactly(vehicle):
 
 
 def test_hover_is_the_hover_thrust(vehicle, hover):
-    """The hover wrench gives 1.158 N on every rotor (DESIGN.md §2), in one least-squares solve from hover."""
+    """The hover wrench gives 1.158 N on every rotor (docs/vehicle.md §2), in one least-squares solve from hover."""
     r = make_allocator(vehicle).allocate(hover)
     np.testing.assert_allclose(r.f, hover_thrusts(vehicle), atol=1e-12)
     np.testing.assert_allclose(r.f, 1.158, atol=5e-4)

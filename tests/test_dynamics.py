@@ -1,4 +1,4 @@
-"""Physical properties of the nonlinear model (paper Eqs. 1–5, DESIGN.md §3)."""
+"""Physical properties of the nonlinear model (paper Eqs. 1–5, docs/vehicle.md §3)."""
 
 import math
 
@@ -112,14 +112,14 @@ def _pendulum_period(length: float) -> tuple[float, float]:
 
 @pytest.mark.parametrize("length", [0.1, 1.0, 3.0])
 def test_payload_small_angle_period(length):
-    # DESIGN.md §3: small-angle frequency sqrt(g (m + m_c) / (m L)), within 1 %
+    # docs/vehicle.md §3: small-angle frequency sqrt(g (m + m_c) / (m L)), within 1 %
     measured, expected = _pendulum_period(length)
     assert measured == pytest.approx(expected, rel=0.01)
 
 
 def test_payload_energy_plus_winch_work_balances():
-    # DESIGN.md §3: with the cable paying out from 0.1 to 3 m while the payload swings, the change in total energy
-    # equals the work of the thrust plus the winch work (-T dL/dt), to integrator accuracy.
+    # docs/vehicle.md §3: with the cable paying out from 0.1 to 3 m while the payload swings, the change in total
+    # energy equals the work of the thrust plus the winch work (-T dL/dt), to integrator accuracy.
     m, mc, g = V.mass, V.payload.mass, V.gravity
     winch_profile = WinchProfile(0.1, 3.0, 0.5, 6.0)
     p = pack_params(V_NODRAG, payload=True, winch=winch_profile, ground=False)

@@ -1,4 +1,4 @@
-"""Rotor geometry and effectiveness matrix: the figures of DESIGN.md §2 (our geometry choice, β = 20°)."""
+"""Rotor geometry and effectiveness matrix: the figures of docs/vehicle.md §2 (our geometry choice, β = 20°)."""
 
 import numpy as np
 import pytest
@@ -15,7 +15,7 @@ def vehicle():
 
 
 def test_hover_thrust_and_speed(vehicle):
-    # DESIGN.md §2: hover rotor thrust 1.158 N (omega ≈ 184.6 rad/s) = m g / (6 cos β)
+    # docs/vehicle.md §2: hover rotor thrust 1.158 N (omega ≈ 184.6 rad/s) = m g / (6 cos β)
     f = hover_thrusts(vehicle)
     assert np.allclose(f, 1.158, atol=5e-4)
     assert np.allclose(np.sqrt(f / vehicle.rotors.k_t), 184.6, atol=0.1)
@@ -23,7 +23,7 @@ def test_hover_thrust_and_speed(vehicle):
 
 
 def test_condition_number(vehicle):
-    # DESIGN.md §2: cond(M) ≈ 12.4
+    # docs/vehicle.md §2: cond(M) ≈ 12.4
     assert np.linalg.cond(effectiveness_matrix(vehicle)) == pytest.approx(12.4, abs=0.1)
 
 
@@ -38,7 +38,7 @@ def test_thrust_directions_are_unit_and_canted(vehicle):
 
 
 def test_hover_lateral_force_is_a_triangle(vehicle):
-    # DESIGN.md §2: at hover the lateral force set is a triangle, 1.19 N (edge midpoints) to 2.38 N (vertices)
+    # docs/vehicle.md §2: at hover the lateral force set is a triangle, 1.19 N (edge midpoints) to 2.38 N (vertices)
     poly = lateral_force_polygon(vehicle)
     assert len(poly) == 3
     assert np.allclose(np.hypot(poly[:, 0], poly[:, 1]), 2.38, atol=5e-3)
@@ -49,7 +49,7 @@ def test_hover_lateral_force_is_a_triangle(vehicle):
 
 
 def test_hover_torque_limits(vehicle):
-    # DESIGN.md §2: hover torque limits about ±0.43 / ±0.37 / ±1.01 N m, bound by omega >= 0
+    # docs/vehicle.md §2: hover torque limits about ±0.43 / ±0.37 / ±1.01 N m, bound by omega >= 0
     for axis, lim in ((3, 0.43), (4, 0.37), (5, 1.01)):
         lo, hi = axis_range(vehicle, axis)
         assert hi == pytest.approx(lim, abs=5e-3)
@@ -73,13 +73,13 @@ def test_attainable_polytopes_contain_hover_and_match_ranges(vehicle):
 
 @pytest.mark.parametrize("beta", [5.0, 20.0, 40.0, 55.0])
 def test_design_pairing_invertible(beta):
-    # DESIGN.md §2: with this pairing M is invertible for 0 < β < 56.3°
+    # docs/vehicle.md §2: with this pairing M is invertible for 0 < β < 56.3°
     v = from_mapping(VehicleConfig, {"geometry": {"tilt_deg": beta}})
     assert np.linalg.cond(effectiveness_matrix(v)) < 1e4
 
 
 def test_singular_geometries_are_refused():
-    # DESIGN.md §2: the opposite pairing is singular at 33.7° (= atan(2/3)), ours at 56.3° (= atan(3/2));
+    # docs/vehicle.md §2: the opposite pairing is singular at 33.7° (= atan(2/3)), ours at 56.3° (= atan(3/2));
     # the loader refuses both with a one-line error naming the key
     spin = [-1, 1, -1, 1, -1, 1]
     with pytest.raises(ConfigError, match=r"^bad.yaml: geometry: effectiveness matrix is singular"):

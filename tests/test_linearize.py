@@ -48,7 +48,7 @@ def test_sect_4_1_step_agrees_early(step):
 
 def test_sect_4_1_yaw_departs_first(step):
     # Sect. 4.1: "a significant deviation ... is observed in the yaw output almost 1 second after the step";
-    # DESIGN.md §2: yaw departs first because psi' picks up sin(phi) q / cos(theta).
+    # docs/vehicle.md §2: yaw departs first because psi' picks up sin(phi) q / cos(theta).
     # Measured (ours): relative deviation at 1 s: yaw 0.139, roll 0.011, pitch 0.016, x 0.005, y 0.10, z 0.04.
     for horizon in (0.5, 1.0):
         rel = step.relative_deviation(horizon)

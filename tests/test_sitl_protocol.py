@@ -1,4 +1,4 @@
-"""The SITL's MAVLink side and vehicle logic exercised without sockets (STYLE.md habit 7).
+"""The SITL's MAVLink side and vehicle logic exercised without sockets.
 
 A GCS-side ``MAVLink`` packs every message the test sends and a vehicle-side one packs every message the vehicle
 returns, both parsed back, so the bytes are real MAVLink 2 frames. Wall time is a fake clock; simulated time is the

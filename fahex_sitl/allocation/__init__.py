@@ -1,4 +1,4 @@
-"""Control allocation: body wrench demand → rotor thrusts (paper Sect. 3.4, DESIGN.md §4).
+"""Control allocation: body wrench demand → rotor thrusts (paper Sect. 3.4, docs/vehicle.md §4).
 
 Bounded weighted least squares with axis priorities, solved exactly by an active-set method in numba
 (:mod:`.wls`, the tick path), with an OSQP backend for the same QP (:mod:`.osqp_backend`, the cross-check).

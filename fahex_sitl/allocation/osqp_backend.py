@@ -1,4 +1,4 @@
-"""The bounded WLS allocation QP solved by OSQP: the cross-check backend of the active-set core (DESIGN.md §4).
+"""The bounded WLS allocation QP solved by OSQP: the cross-check backend of the active-set core (docs/vehicle.md §4).
 
 Same problem, weights, bounds, rotor health and :class:`~fahex_sitl.allocation.wls.AllocationResult` as
 :class:`~fahex_sitl.allocation.wls.WlsAllocator`; see :mod:`fahex_sitl.allocation.wls` for the formulation. Here the
@@ -12,7 +12,7 @@ keeps one constraint active at every optimum, because OSQP skips its polishing s
 prints "Polishing not needed" from C, ignoring ``verbose``), which would leave an attainable demand at ADMM
 accuracy: about ``cond(P) · eps ≈ 6e5 · 1e-12 ≈ 6e-7`` N with the default weights. With polishing on every solve
 (reduced KKT system on the detected active set, 30 steps of iterative refinement) the thrusts agree with the
-active-set core to ~1e-10 N. At OSQP's default tolerance (1e-3) the answer is off by up to ~1 N (DESIGN.md §6),
+active-set core to ~1e-10 N. At OSQP's default tolerance (1e-3) the answer is off by up to ~1 N (docs/vehicle.md §6),
 hence ``eps_abs = eps_rel = 1e-12``; warm starting is on. It is much slower than the numba core (~100 µs, hundreds
 of ADMM iterations when rotors saturate) and allocates: it is for tests and offline checks, not the tick. Its
 accuracy rests on ``cond(AᵀA)``, i.e. on the spread of ``W_v``: with priority steps 10× steeper than the defaults

@@ -1,4 +1,4 @@
-"""Bounded weighted-least-squares control allocation, solved exactly by an active-set method (DESIGN.md §4).
+"""Bounded weighted-least-squares control allocation, solved exactly by an active-set method (docs/vehicle.md §4).
 
 Problem (paper Sect. 3.4, Eq. (16) with rotor bounds; the WLS form of Smeur et al. 2017, the paper's ref. [22])::
 
@@ -26,7 +26,8 @@ wrench residual into the linear (m/s²) or angular (rad/s²) acceleration error 
 what the control loops feel, and the priorities are pure numbers (Smeur et al. 2017 weigh angular and thrust
 accelerations the same way). The default ``priority`` is ``(100, 100, 300, 1000, 1000, 1)`` for
 ``[F_x, F_y, F_z, τ_x, τ_y, τ_z]``: roll/pitch torque first, then thrust ``F_z``, then lateral force, yaw last
-(DESIGN.md §4); for the default vehicle that is ``W_v ≈ diag(150, 150, 451, 24331, 20921, 16.7)`` (1/N, 1/(N m)).
+(docs/vehicle.md §4); for the default vehicle that is ``W_v ≈ diag(150, 150, 451, 24331, 20921, 16.7)``
+(1/N, 1/(N m)).
 A WLS allocator trades the axes softly (it is not a strict lexicographic allocator): the squared weights set the
 exchange rate, so each step between levels must beat the physical exchange rate between the two axes. Lateral
 force and yaw torque trade about 1 N for 1 N m on this vehicle while ``1/m ≈ 1.5`` and ``1/I_zz ≈ 16.7``, hence the

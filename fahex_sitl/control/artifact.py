@@ -1,4 +1,4 @@
-"""Controller artifacts: the one boundary between offline design and the runtime (DESIGN.md §4).
+"""Controller artifacts: the one boundary between offline design and the runtime (docs/vehicle.md §4).
 
 An artifact is a YAML file holding one loop's controller, continuous and discretised at the control rate, with the
 signal names it expects and produces, its output limits, the hash of the vehicle it was designed for and the design

@@ -7,7 +7,7 @@ Two entry points share one set of drawing helpers:
   fraction of a second;
 - :class:`LiveRecorder` logs one state at a time (row API), for the SITL daemon, to a spawned viewer and/or a file.
 
-Frames and conventions (DESIGN.md §1)
+Frames and conventions (docs/vehicle.md §1)
 -------------------------------------
 The world entity ``world`` is NED (x north, y east, z down) and is declared to the viewer as
 ``ViewCoordinates.FRD``: Rerun's view coordinates name the directions the axes point in a viewer's eye, and "x
@@ -134,7 +134,7 @@ def _quat_from_z(v: np.ndarray) -> np.ndarray:
 
 
 def body_model(vehicle: VehicleConfig) -> BodyModel:
-    """The airframe drawing of ``vehicle`` (rotor geometry of DESIGN.md §2, body frame FRD).
+    """The airframe drawing of ``vehicle`` (rotor geometry of docs/vehicle.md §2, body frame FRD).
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """Vehicle side of the MAVLink mission protocol (devguide services/mission.md, PX4 semantics) as a state machine.
 
-:class:`MissionServer` owns no socket and reads no clock (STYLE.md habit 7): feed it every received message with
+:class:`MissionServer` owns no socket and reads no clock: feed it every received message with
 :meth:`MissionServer.handle` and call :meth:`MissionServer.tick` regularly (≥ 20 Hz) with the current *wall-clock*
 time; both return the messages to send. Messages with ``target_system``/``target_component`` fields are addressed to
 the requester; ``MISSION_CURRENT`` and ``STATUSTEXT`` are broadcasts (the link owner sends them to every peer).
@@ -14,7 +14,7 @@ Upload (GCS → vehicle)
     passes, atomically replaces the stored plan (``MISSION_ACK(ACCEPTED)``); on any failure, cancel or timeout the
     old plan stays. ``n = 0`` clears the plan. ``n > max_items`` → ``MAV_MISSION_NO_SPACE``.
     We always request with ``MISSION_REQUEST_INT`` (MAVSDK NACKs legacy ``MISSION_REQUEST`` from non-ArduPilot
-    vehicles, MAVLINK.md §6).
+    vehicles, docs/mavlink.md).
 Out-of-order or duplicate items
     are dropped and the expected item is re-requested at once. Such a re-request counts as a retry, so a peer that
     never sends the expected item is cancelled like a silent one.

@@ -4,7 +4,7 @@
 (``MAV_PARAM_TYPE_REAL32`` or ``MAV_PARAM_TYPE_INT32``), a default, optional min/max, a unit, a description and an
 optional on-change callback that can veto a change. Indices are the declaration order and never change.
 
-:class:`ParamServer` is the protocol state machine (STYLE.md habit 7: messages and the current time in, messages to
+:class:`ParamServer` is the protocol state machine (messages and the current time in, messages to
 send out; no sockets, no clock):
 
 - ``PARAM_REQUEST_LIST`` → every parameter as ``PARAM_VALUE`` (``param_count``, ``param_index`` 0…N−1), paced by
@@ -14,7 +14,7 @@ send out; no sockets, no clock):
   name or index → ``STATUSTEXT`` (the protocol has no negative reply).
 - ``PARAM_SET`` → validate (type, range, the callback), apply, and *always* answer ``PARAM_VALUE`` with the value now
   in force (the new one, or the old one plus a ``STATUSTEXT`` giving the reason). A REAL32-typed set of an INT32
-  parameter is accepted if the value is integral (MAVLINK.md §5).
+  parameter is accepted if the value is integral (docs/mavlink.md).
 - Changes made by the vehicle (through :meth:`ParamStore.set` or :meth:`ParamServer.set`) are broadcast as
   ``PARAM_VALUE`` on the next :meth:`ParamServer.tick`; several servers (links) can share one store.
 
@@ -50,7 +50,7 @@ _INT_LAYOUT = {
     mavlink.MAV_PARAM_TYPE_UINT16: (2, False), mavlink.MAV_PARAM_TYPE_INT16: (2, True),
     mavlink.MAV_PARAM_TYPE_UINT32: (4, False), mavlink.MAV_PARAM_TYPE_INT32: (4, True),
 }
-#: Names QGC probes that we deliberately do not have (no STATUSTEXT for them; MAVLINK.md §5).
+#: Names QGC probes that we deliberately do not have (no STATUSTEXT for them; docs/mavlink.md).
 _SILENT_UNKNOWN = frozenset({"_HASH_CHECK"})
 
 Value = float | int

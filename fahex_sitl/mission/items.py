@@ -8,7 +8,7 @@ from a file, uploaded and downloaded again compares equal to itself. Two items c
 bitwise equal after that rounding; NaN equals NaN (a NaN yaw means "keep heading" and is common).
 
 A :class:`Mission` is an immutable tuple of items of one ``mission_type`` (MISSION 0, FENCE 1, RALLY 2). Following
-PX4 (MAVLINK.md §0, §6), sequence number 0 is the first real item; there is no home item.
+PX4 (docs/mavlink.md), sequence number 0 is the first real item; there is no home item.
 
 Validation returns a ``MAV_MISSION_RESULT`` code, the value a vehicle puts in ``MISSION_ACK.type``:
 
@@ -24,7 +24,7 @@ more than ``max_items`` items           ``MAV_MISSION_NO_SPACE`` (4)
 other malformed field                   ``MAV_MISSION_INVALID`` (5)
 ======================================  ==========================================================================
 
-Supported flight-plan commands (MAVLINK.md §6): NAV_WAYPOINT 16, NAV_LOITER_UNLIM 17, NAV_LOITER_TIME 19,
+Supported flight-plan commands (docs/mavlink.md): NAV_WAYPOINT 16, NAV_LOITER_UNLIM 17, NAV_LOITER_TIME 19,
 NAV_RETURN_TO_LAUNCH 20, NAV_LAND 21, NAV_TAKEOFF 22, NAV_DELAY 93, DO_JUMP 177, DO_CHANGE_SPEED 178,
 DO_SET_HOME 179. Positional nav items accept the global frames 0/3/5/6; position-free items (RTL, NAV_DELAY, the
 DO commands) accept ``MAV_FRAME_MISSION`` (2) and, because ground stations send them that way, 0/3/5/6 too. Local

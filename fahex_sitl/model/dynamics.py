@@ -1,9 +1,9 @@
 """Nonlinear FA-Hex model: rigid body (paper Eqs. 1–5) with quaternion attitude, six first-order motors, rotor
 thrust/drag through the effectiveness matrix, air drag and wind, external disturbances, the cable-suspended payload
-with a winch (DESIGN.md §3) and ground contact; fixed-step RK4.
+with a winch (docs/vehicle.md §3) and ground contact; fixed-step RK4.
 
-This module is the one source of the vehicle physics. It is compiled with numba (DESIGN.md §6: numpy-array style on
-3-vectors costs 10–100× more), written as plain scalar code so that it reads like the equations. Everything
+This module is the one source of the vehicle physics. It is compiled with numba (docs/vehicle.md §6: numpy-array
+style on 3-vectors costs 10–100× more), written as plain scalar code so that it reads like the equations. Everything
 else — the linearisation, the open-loop comparison, the closed-loop engine and the SITL — calls these functions.
 
 Equations (NED world frame, FRD body frame, ``q`` rotates body to NED)
@@ -14,7 +14,7 @@ Equations (NED world frame, FRD body frame, ``q`` rotates body to NED)
   ``a = (R F_B + F_ext + F_drag)/m``, ``F_drag = −(c₁ + c₂‖v − w‖)(v − w)`` (w: wind).
 - rotation (Eq. 5 with a quaternion instead of Eq. 2): ``q̇ = ½ q ⊗ [0, Ω]``,
   ``Ω̇ = I⁻¹(τ_B + τ_ext − Ω × IΩ)``.
-- payload (DESIGN.md §3): ``T = m m_c/(m+m_c) (L‖q̇_c‖² − L̈ − q_c·a)``, ``q̇_c = ω_c × q_c``,
+- payload (docs/vehicle.md §3): ``T = m m_c/(m+m_c) (L‖q̇_c‖² − L̈ − q_c·a)``, ``q̇_c = ω_c × q_c``,
   ``ω̇_c = −(1/L) q_c × a − (2L̇/L) ω_c``; ``L(t)`` a quintic blend from L₀ to L₁ (finite, continuous L̈).
 - ground: after each step, a vehicle below ``ground_z`` is put back on it with no downward or horizontal speed,
   no body rate and a level attitude (a landing-gear stand-in good enough for take-off and touchdown).

@@ -1,7 +1,7 @@
 """Rotor geometry, the effectiveness matrix M of Eq. (16), and attainable wrench sets (paper Figs. 7–8).
 
-Conventions (DESIGN.md §2): body frame FRD; arm i (i = 1..6) at azimuth ``α_i = offset + (i−1)·60°`` in the body
-x–y plane; rotor position ``p_i = l [cos α_i, sin α_i, 0]``; each rotor canted about its own arm by ``γ_i = s_i β``,
+Conventions (docs/vehicle.md §2): body frame FRD; arm i (i = 1..6) at azimuth ``α_i = offset + (i−1)·60°`` in the
+body x–y plane; rotor position ``p_i = l [cos α_i, sin α_i, 0]``; each rotor canted about its own arm by ``γ_i = s_i β``,
 so its thrust direction is ``u_i = −cos γ_i e_z + sin γ_i t_i`` with ``t_i = [−sin α_i, cos α_i, 0]``. Rotor i
 produces the force ``F_i = f_i u_i`` and the torque ``τ_i = p_i × F_i − c_i (k_q/k_t) f_i u_i`` (c_i = +1 spins
 counter-clockwise seen from above). Hence the wrench ``w = [F; τ] = M f`` with column i of M equal to
@@ -44,7 +44,7 @@ class RotorGeometry:
 
 
 def rotor_geometry(vehicle: VehicleConfig) -> RotorGeometry:
-    """Positions, thrust directions and spins of the six rotors (DESIGN.md §2)."""
+    """Positions, thrust directions and spins of the six rotors (docs/vehicle.md §2)."""
     g = vehicle.geometry
     i = np.arange(6)
     alpha = np.deg2rad(g.azimuth_offset_deg) + i * np.pi / 3.0
@@ -63,7 +63,7 @@ def effectiveness_matrix(vehicle: VehicleConfig) -> np.ndarray:
 
 
 def hover_wrench(vehicle: VehicleConfig) -> np.ndarray:
-    """Body wrench at hover: ``[0, 0, −m g, 0, 0, 0]`` (FRD: upward force is −z; DESIGN.md §1)."""
+    """Body wrench at hover: ``[0, 0, −m g, 0, 0, 0]`` (FRD: upward force is −z; docs/vehicle.md §1)."""
     return np.array([0.0, 0.0, -vehicle.weight, 0.0, 0.0, 0.0])
 
 
@@ -114,7 +114,7 @@ def _halfspaces(vehicle: VehicleConfig, free_axes: tuple[int, ...], base: np.nda
 def lateral_force_polygon(vehicle: VehicleConfig, base: np.ndarray | None = None) -> np.ndarray:
     """Vertices (k×2, N, counter-clockwise) of the attainable lateral force set (F_x, F_y) at ``base``.
 
-    Default base is hover: ``F_z = −m g`` and zero torque. At β = 20° this is a triangle (DESIGN.md §2).
+    Default base is hover: ``F_z = −m g`` and zero torque. At β = 20° this is a triangle (docs/vehicle.md §2).
     """
     w0 = hover_wrench(vehicle) if base is None else np.asarray(base, dtype=float)
     a, b = _halfspaces(vehicle, (0, 1), w0)

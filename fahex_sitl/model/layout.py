@@ -1,7 +1,7 @@
 """Named index layout of the flat arrays used in the hot path (state, parameters, disturbances, diagnostics).
 
 The integrator works on flat ``float64`` arrays so that the compiled step needs no Python objects; the slices are
-named here, once, and used everywhere (STYLE.md habit 1).
+named here, once, and used everywhere.
 """
 
 from __future__ import annotations

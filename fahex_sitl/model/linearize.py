@@ -118,7 +118,7 @@ def linearize(vehicle: VehicleConfig, x_e: np.ndarray | None = None, u_e: np.nda
               step: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """Numeric Jacobians ``A = ∂f/∂x``, ``B = ∂f/∂u`` (Eq. 7–8) by central differences of the same model.
 
-    Defaults: hover, ``x_e = 0``, ``u_e = [0, 0, −m g, 0, 0, 0]`` (DESIGN.md §1 sign convention).
+    Defaults: hover, ``x_e = 0``, ``u_e = [0, 0, −m g, 0, 0, 0]`` (docs/vehicle.md §1 sign convention).
     """
     p = pack_params(vehicle, ground=False)
     x_e = np.zeros(12) if x_e is None else np.asarray(x_e, dtype=float)

@@ -19,7 +19,7 @@ from .vehicle import VehicleConfig
 
 __all__ = ["PAPER_STEP_WRENCH", "OpenLoopResult", "open_loop_step", "unwrap_like"]
 
-#: Sect. 4.1 step input [F_x, F_y, F_z, τ_φ, τ_θ, τ_ψ] (N, N m): a total body wrench (DESIGN.md §2)
+#: Sect. 4.1 step input [F_x, F_y, F_z, τ_φ, τ_θ, τ_ψ] (N, N m): a total body wrench (docs/vehicle.md §2)
 PAPER_STEP_WRENCH = np.array([2.0, -2.0, -11.523, 0.01, -0.01, 0.005])
 
 

@@ -1,4 +1,4 @@
-"""Vehicle configuration: Table 1 of the paper, the rotor geometry of DESIGN.md §2, motors, limits and payload.
+"""Vehicle configuration: Table 1 of the paper, the rotor geometry of docs/vehicle.md §2, motors, limits and payload.
 
 The default vehicle ships as ``fahex_sitl/data/vehicles/default.yaml``. :func:`load_vehicle` reads a YAML file into a
 frozen :class:`VehicleConfig`, checking every key; :meth:`VehicleConfig.hash` is the fingerprint that controller
@@ -42,7 +42,7 @@ class RotorConfig:
 
 @dataclass(frozen=True)
 class GeometryConfig:
-    """Arm layout and rotor cant (DESIGN.md §2): arm i at azimuth ``offset + (i-1)·60°``, canted ``s_i β``."""
+    """Arm layout and rotor cant (docs/vehicle.md §2): arm i at azimuth ``offset + (i-1)·60°``, canted ``s_i β``."""
 
     arm_length: float = spec(0.15, unit="m", min=0.0, min_exclusive=True, max=10.0, doc="l of Table 1")
     tilt_deg: float = spec(20.0, unit="deg", min=0.0, max=89.0, doc="cant β of each rotor about its own arm")
@@ -62,7 +62,7 @@ class AeroConfig:
 
 @dataclass(frozen=True)
 class PayloadConfig:
-    """Cable-suspended point mass on a massless taut cable at the centre of gravity (DESIGN.md §3)."""
+    """Cable-suspended point mass on a massless taut cable at the centre of gravity (docs/vehicle.md §3)."""
 
     mass: float = spec(0.05, unit="kg", min=0.0, min_exclusive=True, doc="m_c (Sect. 5.1)")
     length_min: float = spec(0.1, unit="m", min=0.0, min_exclusive=True, doc="shortest cable")
@@ -95,7 +95,7 @@ class LimitsConfig:
 
 @dataclass(frozen=True)
 class VehicleConfig:
-    """A fully actuated hexacopter. Defaults are Table 1 of the paper and DESIGN.md §2."""
+    """A fully actuated hexacopter. Defaults are Table 1 of the paper and docs/vehicle.md §2."""
 
     name: str = spec("fahex-default")
     mass: float = spec(0.6656, unit="kg", min=0.0, min_exclusive=True, doc="m (Table 1)")

@@ -25,7 +25,7 @@ CHUNK = 0.05       # s: how often waypoints are checked
 
 
 class ExitStatus(str, enum.Enum):
-    """Why a run ended (STYLE.md habit 10)."""
+    """Why a run ended."""
 
     COMPLETED = "completed"   # ran its duration, every waypoint reached
     LANDED = "landed"         # on the ground at the end, gently

@@ -1,6 +1,6 @@
 """Time for the SITL daemon: one boot clock for every MAVLink timestamp and a sleep-debt pacer for the physics.
 
-Two clocks, kept apart on purpose (DESIGN.md §5, MAVLINK.md §1):
+Two clocks, kept apart on purpose (docs/vehicle.md §5, docs/mavlink.md):
 
 - **Wall clock** (:class:`BootClock`): every MAVLink timestamp (``time_boot_ms``, ``time_usec``, TIMESYNC) and every
   protocol timer (telemetry intervals, mission and parameter retries, command de-duplication, link loss) runs on it,

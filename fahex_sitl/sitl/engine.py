@@ -1,7 +1,7 @@
 """The closed-loop engine: sensors → cascade → allocation → motors → RK4 physics, compiled as one loop.
 
 ``run_ticks`` advances ``n`` control ticks (each ``steps_per_tick`` physics steps) without returning to Python, so
-the interpreter costs nothing per tick (DESIGN.md §6). :class:`ClosedLoop` owns every array (state, memory,
+the interpreter costs nothing per tick (docs/vehicle.md §6). :class:`ClosedLoop` owns every array (state, memory,
 commands, logs) and is what the scenario runner and the SITL daemon drive: set commands, ``advance(seconds)``,
 read the state. The tick reads as ArduPilot's SIM_Aircraft: disturbances and wind → forces → dynamics → time.
 """

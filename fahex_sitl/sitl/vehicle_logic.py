@@ -3,7 +3,7 @@ executor, RTL, offboard setpoints and the GCS link-loss failsafe.
 
 :class:`Autopilot` drives a :class:`~fahex_sitl.sitl.engine.ClosedLoop` through its API only (``arm``, ``goto``,
 ``velocity``, ``attitude``, ``set_speed_limit``, ``set_wind``, ``set_rotor_health`` and the named command vector
-``cmd``/``C_*``). It owns no socket and reads no clock (STYLE.md habit 7): :meth:`Autopilot.update` is fed the
+``cmd``/``C_*``). It owns no socket and reads no clock: :meth:`Autopilot.update` is fed the
 simulated time (vehicle behaviour: hold times, delays, auto-disarm after landing) and the wall time (protocol-side
 timers: offboard setpoint loss, GCS link loss, auto-disarm before takeoff, which waits for a human); commands are
 method calls returning a :class:`Verdict` (a ``MAV_RESULT`` and a reason); what happened is returned as
@@ -11,7 +11,7 @@ method calls returning a :class:`Verdict` (a ``MAV_RESULT`` and a reason); what 
 messages. Nothing here knows MAVLink framing; mission items are the typed
 :class:`~fahex_sitl.mission.items.MissionItem`.
 
-Flight modes (PX4 ``custom_mode = main << 16 | sub << 24``, MAVLINK.md §2)
+Flight modes (PX4 ``custom_mode = main << 16 | sub << 24``, docs/mavlink.md)
 --------------------------------------------------------------------------
 ======== ===================== ================================================================================
 mode     PX4 (main, sub)       behaviour
@@ -60,14 +60,14 @@ Mission executor (PX4 semantics, seq 0 is a real item)
     The end of the plan without Return or Land ⇒ Hold, ``mission_state`` COMPLETE. Leaving Mission mode pauses;
     entering it again resumes the current item; a COMPLETE mission restarts from item 0. A new plan uploaded while
     flying it ⇒ Hold (its items are not mixed with the old ones).
-Offboard (MAVLINK.md §9)
+Offboard (docs/mavlink.md)
     Position targets in LOCAL_NED (1), LOCAL_OFFSET_NED (7), BODY_NED (8: velocities rotated by the heading),
     BODY_OFFSET_NED (9) and BODY_FRD (12, as 9), or global (5 AMSL, 6 and 11 above home), honouring ``type_mask``
     per axis group: position, else velocity, else hold. Accelerations are ignored. ``SET_ATTITUDE_TARGET``
     (:mod:`fahex_sitl.sitl.attitude_offboard`): attitude or body rates with collective thrust or ``thrust_body``
     (direct body force); with the throttle ignored, roll and pitch are held **independently of position** (fully
     actuated: the position loop keeps working with lateral force); it lapses after COM_OF_LOSS_T without a new one.
-GCS link loss (MAVLINK.md §11)
+GCS link loss (docs/mavlink.md)
     Off by default (``NAV_DLL_ACT`` 0). With 1/2/3, once a GCS heartbeat has been seen, losing them for
     ``COM_DL_LOSS_T`` s (wall) while flying switches to Hold/Return/Land, once per loss, with a STATUSTEXT.
 Geofence (:mod:`fahex_sitl.sitl.geofence`)

@@ -15,7 +15,7 @@ Wn: 0.1
 Wn_rate: 1.0                        # rate-measurement noise (not in Eq. 11): bounds the rate gain, see design/loops.py
 controller: {order: 2, decoupled: true}   # one first-order controller per axis (roll, pitch): see design/loops.py split_axes
 synthesis: {starts: 4, seed: 1}   # besides the reduced full-order start: 2 perturbations of it, 2 random points
-limits: {low: [-0.42, -0.36], high: [0.42, 0.36]}  # N m, inside the hover torque limits (DESIGN.md §2)
+limits: {low: [-0.42, -0.36], high: [0.42, 0.36]}  # N m, inside the hover torque limits (docs/vehicle.md §2)
 # Sect. 4.3: nominal poles (with the 20 ms rotor lag too) at Re <= -0.65 and damping >= 0.7, hard constraints; and
 # every vertex and 4 samples of the +-20 % box on m, I and the rotor time constants (multi-model) kept at Re <= -0.6
 # and damping >= 0.68. The loop models lag all six rotors alike; unequal lags cost the cascade up to 0.08 of

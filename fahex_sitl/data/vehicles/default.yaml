@@ -1,4 +1,4 @@
-# Default FA-Hex: Table 1 of Hachem, Roos & Miquel, geometry of DESIGN.md §2.
+# Default FA-Hex: Table 1 of Hachem, Roos & Miquel, geometry of docs/vehicle.md §2.
 # Units are SI unless the key says otherwise (tilt_deg, azimuth_offset_deg, max_tilt_deg).
 name: fahex-default
 mass: 0.6656            # kg, m
