@@ -288,7 +288,7 @@ def describe_disturbance(d) -> str:
 
 
 def cmd_scenario(args: argparse.Namespace) -> int:
-    """Issue 4: run a scenario file in closed loop with the nonlinear model and print its metrics."""
+    """Run a scenario file in closed loop with the nonlinear model and print its metrics."""
     from .scenarios.runner import run_file
     from .scenarios.spec import load_scenario
 
@@ -328,7 +328,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
-    """Issue 4: Monte Carlo over m, I and the six motor time constants (uniform within ±spread)."""
+    """Monte Carlo over m, I and the six motor time constants (uniform within ±spread)."""
     from .scenarios.montecarlo import monte_carlo
 
     mc = monte_carlo(args.file, draws=args.draws, spread=args.spread, seed=args.seed,

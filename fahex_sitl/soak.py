@@ -1,4 +1,4 @@
-"""Soak run (issue 7 item 7): hours of simulated flight, missions in a loop, as fast as possible, with the SITL's
+"""Soak run: hours of simulated flight, missions in a loop, as fast as possible, with the SITL's
 memory and clocks recorded.
 
 :func:`run_soak` starts ``fahex-sitl run --speedup 1 --sim-duration S`` as a subprocess (the daemon stops itself

@@ -1,4 +1,4 @@
-"""Battery model and low-battery failsafe (issue 7, item 5), on the protocol bench (no sockets)."""
+"""Battery model and low-battery failsafe, on the protocol bench (no sockets)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Bad input everywhere (issue 13): each mistake gives exit status 2 and one line ``error: …`` on stderr naming
+"""Bad input everywhere: each mistake gives exit status 2 and one line ``error: …`` on stderr naming
 what is wrong, never a traceback — for every subcommand, for the scripts in ``tools/``, and for errors raised in
 the Monte Carlo worker processes. Plus ``--version`` and a ``--help`` without reStructuredText markup."""
 

@@ -1,4 +1,4 @@
-"""A broken vehicle YAML gives one clear line naming the file and the key (issue: foundation)."""
+"""A broken vehicle YAML gives one clear line naming the file and the key."""
 
 import subprocess
 import sys

@@ -1,4 +1,4 @@
-"""The daemon's console (issue 13): PX4-like lines for every flight event, silenced by ``--quiet``; and its
+"""The daemon's console: PX4-like lines for every flight event, silenced by ``--quiet``; and its
 ``.tlog``: one record per packet per direction (``--tlog-per-link``: one file per link), read with pymavlink."""
 
 from __future__ import annotations

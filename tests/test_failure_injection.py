@@ -1,4 +1,4 @@
-"""MAV_CMD_INJECT_FAILURE beyond the motors (issue 7, item 1): sensors, GPS and the MAVLink signal, on the protocol
+"""MAV_CMD_INJECT_FAILURE beyond the motors: sensors, GPS and the MAVLink signal, on the protocol
 bench (no sockets)."""
 
 import math

@@ -1,4 +1,4 @@
-"""Fuzzing (issue 7, item 6): at least 100,000 generated or mutated inputs, counted.
+"""Fuzzing: at least 100,000 generated or mutated inputs, counted.
 
 (a) The MAVLink input path without sockets: raw random bytes, bit-flipped frames (bad CRC) and — the part that reaches
     the handlers — valid frames of every message a GCS sends whose payload bytes are mutated *and whose CRC is

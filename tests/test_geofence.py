@@ -1,4 +1,4 @@
-"""Geofence (issue 7, item 5): fence geometry from a FENCE plan, and enforcement on the protocol bench (no sockets).
+"""Geofence: fence geometry from a FENCE plan, and enforcement on the protocol bench (no sockets).
 
 Measured (test_breach_returns_and_stays_near_the_fence, 5 m/s cruise, MPC_ACC_HOR 1 m/s²): the breach is reported in
 the same 20 ms update the vehicle crosses the fence; the overshoot beyond it is the braking distance (see the

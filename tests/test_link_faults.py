@@ -1,4 +1,4 @@
-"""Link faults (issue 7, item 3): the SITL behind the lossy relay (:mod:`fahex_sitl.sitl.lossy_relay`).
+"""Link faults: the SITL behind the lossy relay (:mod:`fahex_sitl.sitl.lossy_relay`).
 
 Through 20 % loss in bursts (mean 3 datagrams), 5 % duplication, 5 % reordering and 20–30 ms delay in both
 directions, with a QGC-like retrying client (``tests/gcs_retry.py``):

@@ -1,4 +1,4 @@
-"""Progress (issue 13): the Monte Carlo bar shows on a terminal (a pseudo-terminal here), and nothing but the JSON
+"""Progress: the Monte Carlo bar shows on a terminal (a pseudo-terminal here), and nothing but the JSON
 object is written under ``--json`` or when stderr is not a terminal."""
 
 from __future__ import annotations

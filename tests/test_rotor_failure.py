@@ -1,4 +1,4 @@
-"""Failure injection: one of six rotors off (issue 7, item 2). Full actuation is lost; the vehicle reports it and
+"""Failure injection: one of six rotors off. Full actuation is lost; the vehicle reports it and
 lands without flipping. Measured (this file): max tilt and touchdown speed per failed rotor."""
 
 import math

@@ -167,7 +167,7 @@ def test_the_daemons_whole_stack_never_imports_the_design_side():
 
 
 def test_scheduled_rotor_failure_keeps_the_vehicle_upright():
-    # issue 7: failures scheduled from a scenario file; rotor 3 off at 5 s (measured: tilt 0.27 deg, 0.11 m)
+    # failures scheduled from a scenario file; rotor 3 off at 5 s (measured: tilt 0.27 deg, 0.11 m)
     r = run_file(MISSIONS / "rotor_failure_hover.yaml")
     assert r.passed, r.failures
     assert r.loop.health[2] == 0.0

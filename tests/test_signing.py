@@ -1,4 +1,4 @@
-"""MAVLink 2 message signing (issue 7, item 4): with a key set, only correctly signed packets with fresh timestamps
+"""MAVLink 2 message signing: with a key set, only correctly signed packets with fresh timestamps
 are obeyed; unsigned, wrongly signed and replayed packets are rejected and counted; a signed pymavlink ground
 station works as before."""
 

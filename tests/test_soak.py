@@ -1,4 +1,4 @@
-"""Soak and crash safety (issue 7 item 7): a short as-fast-as-possible soak with a looping mission keeps the SITL's
+"""Soak and crash safety: a short as-fast-as-possible soak with a looping mission keeps the SITL's
 memory flat and its counters clean; a SITL killed with SIGKILL mid-flight leaves a ``.tlog`` readable up to its last
 second, both directions included. The one-hour soak is ``python -m fahex_sitl.soak --hours 1``."""
 

@@ -1,4 +1,4 @@
-"""``fahex_sitl.testing`` and its pytest plugin (issue 13): a user's own test file flies two vehicles at once through
+"""``fahex_sitl.testing`` and its pytest plugin: a user's own test file flies two vehicles at once through
 the ``fahex_sitl`` fixture, a failing test's report carries the daemon logs and tlogs, and the class works as a
 context manager outside pytest."""
 

@@ -2,7 +2,7 @@
 
 Runs, on the shipped artifacts (continuous controllers) at hover with the ±20 % box of Eq. (17):
 robust stability margin (μ on jω), modal margin (μ on the boundary of {Re s < −0.6, ζ > 0.55}), worst-case
-‖d → z₁‖∞ of the thrust loop, then the cross-checks of issue 6: eigenvalues of random draws in the box scaled by the
+‖d → z₁‖∞ of the thrust loop, then the cross-checks: eigenvalues of random draws in the box scaled by the
 certified margins, and the critical parameter combination flown in the nonlinear closed loop at 0.9× and 1.1× its size.
 """
 

@@ -1,4 +1,4 @@
-"""Geofence geometry (issue 7, item 5): the FENCE plan (``MAV_MISSION_TYPE_FENCE``) as polygons and circles in the
+"""Geofence geometry: the FENCE plan (``MAV_MISSION_TYPE_FENCE``) as polygons and circles in the
 local NED frame, and the breach test. Pure: no MAVLink framing, no clock, no vehicle.
 
 Plan items (MAVLink ``NAV_FENCE_*``, x/y = lat/lon·1e7 in a global frame)
