@@ -429,7 +429,8 @@ class Autopilot:
 
     @property
     def prearm_ok(self) -> bool:
-        """Pre-arm checks: a finite state, controllers loaded (always, or we would not run), home known."""
+        """Pre-arm check: the state is finite and the loop has not diverged. (The controllers are loaded and validated
+        before the vehicle starts, and home is set at start from ``--home``, so neither needs a check here.)"""
         return not self.loop.diverged and bool(np.all(np.isfinite(self.loop.y[:13])))
 
     @property
