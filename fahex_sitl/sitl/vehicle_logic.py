@@ -89,6 +89,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from ..control import layout as CL
+from ..control.cascade import wrap_pi
 from ..mavlink.param_server import ParamStore
 from ..mission.items import INT32_MAX, Mission, MissionItem
 from ..model import layout as L
@@ -470,9 +471,6 @@ class Autopilot:
             cmd[CL.C_YAWRATE] = float(yaw_rate)
             cmd[CL.C_MODE_YAW] = 1.0
 
-    def _goto(self, ned, yaw: float | None = None) -> None:
-        self.loop.goto(np.asarray(ned, dtype=float), yaw)
-
     def _hold_here(self) -> None:
         """Hold the braking point (air) or sit at idle (ground), keeping the commanded heading."""
         st = self.state
@@ -565,16 +563,13 @@ class Autopilot:
         elif mode == FlightMode.HOLD:
             self._hold_here()
         elif mode == FlightMode.TAKEOFF:
-            self._phase = "wait"
-            if self.armed:
+            if self.armed:           # else the takeoff starts when the vehicle is armed (arm())
                 self._start_takeoff()
         elif mode == FlightMode.LAND:
             self._land_xy = self.state.pos_ned[:2].copy()
-            self._phase = "descend" if self.airborne else "landed"
-            if self.airborne:
-                self._descend(self._land_xy)
-            else:
-                self._ground_idle()
+            self._phase = "descend"
+            self._land_step()
+            if self._phase == "landed":
                 self._landed_at = self._t   # armed on the ground: disarm after COM_DISARM_LAND
         elif mode == FlightMode.RTL:
             self._start_rtl()
@@ -707,11 +702,16 @@ class Autopilot:
 
     def _update_land(self) -> None:
         if self._phase == "descend":
-            if self.airborne:
-                self._descend(self._land_xy)
-            else:
-                self._phase = "landed"
-                self._ground_idle()
+            self._land_step()
+
+    def _land_step(self) -> None:
+        """One step of a landing (Land, Return): descend over ``_land_xy`` while airborne; once the landed detector
+        has seen the ground, phase "landed" at ground idle."""
+        if self.airborne:
+            self._descend(self._land_xy)
+        else:
+            self._phase = "landed"
+            self._ground_idle()
 
     # ---- RTL -----------------------------------------------------------------------------------------------------
     def rtl(self) -> Verdict:
@@ -753,11 +753,7 @@ class Autopilot:
                 self._land_xy = self.home_ned[:2].copy()
                 self._say("RTL: landing")
         if self._phase == "descend":
-            if self.airborne:
-                self._descend(self._land_xy)
-            else:
-                self._phase = "landed"
-                self._ground_idle()
+            self._land_step()
 
     # ---- mission -------------------------------------------------------------------------------------------------
     def set_mission(self, mission: Mission) -> None:
@@ -882,16 +878,7 @@ class Autopilot:
             item = self.mission[seq]
             c = item.command
             if c == M.MAV_CMD_DO_CHANGE_SPEED:
-                kind, speed = int(item.param1), float(item.param2)
-                if speed == -2.0:
-                    speed = float(self.params["MPC_XY_CRUISE"]) if kind in (0, 1) else math.nan
-                if speed > 0.0:
-                    if kind in (0, 1):
-                        self._set_speed(speed)
-                    elif kind == 2:
-                        self.loop.cmd[CL.C_VMAX_UP] = min(speed, float(self.params["MPC_Z_VEL_MAX_UP"]))
-                    elif kind == 3:
-                        self.loop.cmd[CL.C_VMAX_DN] = min(speed, float(self.params["MPC_Z_VEL_MAX_DN"]))
+                self.change_speed(int(item.param1), float(item.param2))   # an invalid item changes nothing
                 self._reached(seq)
                 seq += 1
             elif c == M.MAV_CMD_DO_SET_HOME:
@@ -986,7 +973,7 @@ class Autopilot:
         if run.phase == "travel":
             dh = math.hypot(float(st.pos_ned[0] - run.target[0]), float(st.pos_ned[1] - run.target[1]))
             dz = abs(float(st.pos_ned[2] - run.target[2]))
-            yaw_ok = run.yaw is None or abs(_wrap(st.yaw - run.yaw)) < YAW_ACCEPT_RAD
+            yaw_ok = run.yaw is None or abs(wrap_pi(st.yaw - run.yaw)) < YAW_ACCEPT_RAD
             if run.command == M.MAV_CMD_NAV_DELAY:
                 dh, dz = 0.0, 0.0
             if dh <= run.radius and dz <= run.alt_radius and yaw_ok:
@@ -1363,7 +1350,3 @@ class Autopilot:
         t_pre = float(p["COM_DISARM_PRFLT"])
         if not self._took_off and t_pre > 0.0 and self._wall - self._arm_wall >= t_pre:
             self.disarm(reason="no takeoff")
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
