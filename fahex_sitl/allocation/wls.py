@@ -64,7 +64,7 @@ import numpy as np
 __all__ = [
     "AllocationResult", "WlsAllocator", "WlsWorkspace", "make_workspace", "wls_active_set", "wls_achieved",
     "wls_saturation", "priority_weights", "DEFAULT_PRIORITY", "DEFAULT_GAMMA", "DEFAULT_MAX_ITER",
-    "SATURATION_TOL",
+    "SATURATION_TOL", "apply_rotor_health",
 ]
 
 #: Default axis priorities for ``[F_x, F_y, F_z, τ_x, τ_y, τ_z]`` (dimensionless, see module docstring).
@@ -403,6 +403,18 @@ def _allocate_report(M, v, f_d, lb, ub, wv, wu, gamma, f, wset, ws, max_iter):
 
 # ---- Python wrapper ------------------------------------------------------------------------------------------------
 
+def apply_rotor_health(m_nominal: np.ndarray, lb: np.ndarray, ub: np.ndarray, scale: np.ndarray,
+                       failed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The allocation problem of a vehicle with damaged or failed rotors: ``(M, lb, ub)``, new arrays.
+
+    Column j of ``m_nominal`` is scaled by ``scale[j]`` (1 nominal, e.g. 0.7 for a damaged propeller); a failed rotor
+    (``failed[j]``) gets the bounds ``[0, 0]``: it has no range, so the active set fixes it.
+    """
+    m = np.ascontiguousarray(m_nominal * np.asarray(scale, dtype=float)[None, :])
+    dead = np.asarray(failed, dtype=bool)
+    return m, np.where(dead, 0.0, lb), np.where(dead, 0.0, ub)
+
+
 def priority_weights(mass: float, inertia: tuple[float, float, float] | np.ndarray,
                      priority: tuple[float, ...] | np.ndarray = DEFAULT_PRIORITY) -> np.ndarray:
     """``W_v`` diagonal (6,): ``priority / [m, m, m, I_xx, I_yy, I_zz]`` (1/kg, 1/(kg m²)).
@@ -529,9 +541,8 @@ class WlsAllocator:
             raise ValueError(f"scale: expected 6 numbers ≥ 0, got {scale!r}")
         dead = np.zeros(6, dtype=bool) if failed is None else np.broadcast_to(np.asarray(failed, dtype=bool), (6,))
         self._rotor_scale = s
-        self.effectiveness[:] = self._m_nominal * s[None, :]
-        self.lb[:] = np.where(dead, 0.0, self._lb_nominal)
-        self.ub[:] = np.where(dead, 0.0, self._ub_nominal)
+        self.effectiveness[:], self.lb[:], self.ub[:] = apply_rotor_health(self._m_nominal, self._lb_nominal,
+                                                                           self._ub_nominal, s, dead)
 
     def fail_rotor(self, index: int) -> None:
         """Mark rotor ``index`` (0-based) failed: bounds ``[0, 0]``; other rotors keep their current health."""

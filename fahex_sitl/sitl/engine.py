@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..allocation.wls import (DEFAULT_GAMMA, DEFAULT_MAX_ITER, DEFAULT_PRIORITY, WlsWorkspace, make_workspace,
-                              priority_weights)
+from ..allocation.wls import (DEFAULT_GAMMA, DEFAULT_MAX_ITER, DEFAULT_PRIORITY, WlsWorkspace, apply_rotor_health,
+                              make_workspace, priority_weights)
 from ..control import layout as CL
 from ..control.artifact import ControllerArtifact, load_cascade
 from ..control.cascade import cascade_tick, pack_controller
@@ -304,11 +304,10 @@ class ClosedLoop:
 
     # ---- configuration -------------------------------------------------------------------------------------------
     def _apply_health(self) -> None:
-        self.M = np.ascontiguousarray(self.m_nominal * self.health[None, :])
+        self.M, self.lb_eff, self.ub_eff = apply_rotor_health(self.m_nominal, self.lb, self.ub, self.health,
+                                                              self.health <= 0.0)
         self.kt_eff = self.vehicle.rotors.k_t * self.health
         self.p[L.P_ROTOR_MUL:L.P_ROTOR_MUL + 6] = self.health
-        self.ub_eff = np.where(self.health > 0, self.ub, 0.0)
-        self.lb_eff = np.minimum(self.lb, self.ub_eff)
         self._bind()
 
     def set_rotor_health(self, health: np.ndarray) -> None:
