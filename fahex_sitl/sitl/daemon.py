@@ -34,6 +34,9 @@ Logs
     is recorded once, as packed for the first of them.
     ``--tlog-per-link``: one file per link instead (``PATH`` with the link's name before the suffix,
     ``sitl.gcs.tlog``), each with everything that link sent and received.
+    ``--log-dir DIR`` (default ``log``, as PX4 SITL's ``rootfs/log``): a PX4 ULog flight log per arm → disarm
+    (:mod:`fahex_sitl.logging.flight_log`), listed and downloaded with LOG_REQUEST_LIST / LOG_REQUEST_DATA and
+    served over MAVFTP (:mod:`.file_services`; ``SDLOG_MODE`` -1 turns the logs off).
 Console
     Every broadcast STATUSTEXT (arming, modes, takeoff, landing, failsafes, failures, refusals) and every
     MISSION_ITEM_REACHED is printed on stderr with the simulated time, as PX4's console does; ``--quiet`` silences
@@ -165,6 +168,7 @@ class DaemonConfig:
     quiet: bool = False
     rerun: str | None = None
     signing: bytes | None = None
+    log_dir: Path = Path("log")
 
     @property
     def sysid(self) -> int:
@@ -412,6 +416,7 @@ class SitlDaemon:
         self.mav = MavlinkVehicle(self.autopilot, self.params, self.clock, sysid=cfg.sysid,
                                   n_links=len(self.links))
         self.mav.on_dropped = self._console   # events during an injected MAVLink signal loss still reach the console
+        self.flight_log, self.mav.file_services = _file_services(self, cfg)
         if plan is not None:
             ok, reason = self.mav.preload(plan)
             if not ok:
@@ -461,6 +466,7 @@ class SitlDaemon:
 
     def _dispatch(self, outs: list, now: float) -> None:
         self._console(outs)
+        self.flight_log.outputs(outs, self.loop.t)
         logged: dict[bytes, int] = {}   # packets of this batch in the tlog (without seq, checksum) -> their link
         for link_index, msg in outs:
             targets = self.links if link_index is None else (self.links[link_index],)
@@ -620,6 +626,7 @@ class SitlDaemon:
                             self._stop = "diverged"
                         if loop.t >= next_ap - 0.5 * loop.dt or now - last_ap_wall >= _AP_WALL_S:
                             events = ap.update(loop.t, now)
+                            self.flight_log.update(loop.t)
                             spent["autopilot"] += pc() - t1
                             next_ap = max(next_ap + ap_period, loop.t + 0.5 * loop.dt)
                             last_ap_wall = now
@@ -668,6 +675,7 @@ class SitlDaemon:
             counters["time_other_s"] = max(0.0, wall - sum(spent.values()))
             counters["startup_s"] = self._startup_s
             summary = RunSummary(reason, float(loop.t), wall, counters)
+            self.flight_log.close()
             for tl in self.tlogs:
                 tl.close()
             if recorder is not None:
@@ -681,6 +689,25 @@ class SitlDaemon:
             if cfg.stats_json is not None:
                 Path(cfg.stats_json).write_text(json.dumps(summary.to_dict(), indent=1, sort_keys=True))
         return summary
+
+
+def _file_services(daemon: "SitlDaemon", cfg: DaemonConfig):
+    """The flight logger and the file services (logs, MAVFTP) of a daemon."""
+    from ..logging.flight_log import FlightLogger
+    from ..mission.files import PlannedHome, format_plan
+    from .file_services import FileServices, params_file
+    from .mavlink_vehicle import FLIGHT_SW_VERSION
+
+    ap, mav = daemon.autopilot, daemon.mav
+    logger = FlightLogger(ap, daemon.params, cfg.log_dir, sw_version=FLIGHT_SW_VERSION, sysid=cfg.sysid)
+
+    def plan() -> bytes:
+        h = ap.home
+        return format_plan(mav.mission_server.mission, PlannedHome(h.lat_deg, h.lon_deg, h.alt_m)).encode()
+
+    files = {"parameters.params": lambda: params_file(daemon.params, cfg.sysid), "mission.plan": plan}
+    return logger, FileServices(cfg.log_dir, cfg.sysid, files=files,
+                                active_log=lambda: logger.path if logger.active else None)
 
 
 # ---- command line ------------------------------------------------------------------------------------------------
@@ -720,6 +747,8 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--mission", type=Path, default=None, help="preload a mission (QGC WPL 110 or .plan)")
     p.add_argument("--tlog", type=Path, default=None,
                    help="write a MAVProxy-format .tlog: every packet once per direction")
+    p.add_argument("--log-dir", type=Path, default=Path("log"), metavar="DIR",
+                   help="where the PX4 ULog flight logs go, one per arm -> disarm (default: ./log, as PX4 SITL)")
     p.add_argument("--tlog-per-link", action="store_true",
                    help="with --tlog: one file per link instead (sitl.tlog -> sitl.gcs.tlog, sitl.api.tlog, ...)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S wall-clock seconds")
@@ -806,7 +835,7 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
                         duration_s=args.duration, sim_duration_s=args.sim_duration, params=tuple(params),
                         seed=int(args.seed),
                         stats_json=args.stats_json, quiet=bool(args.quiet), rerun=args.rerun,
-                        signing=_signing_from_args(args))
+                        signing=_signing_from_args(args), log_dir=Path(args.log_dir))
 
 
 def cmd_run(args: argparse.Namespace) -> int:

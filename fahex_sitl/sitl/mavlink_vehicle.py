@@ -33,9 +33,11 @@ Telemetry
     program took the CPU) the late messages follow at once, one per loop iteration; after a long one (more than
     0.25 s and more than one interval behind) the debt is dropped instead of bursting.
 Other
-    TIMESYNC (tc1 = 0) is answered with our boot time in ns, PING requests (target 0) are echoed to the sender,
-    FILE_TRANSFER_PROTOCOL requests get a NAK (OpenFileRO: FileNotFound, others: UnknownCommand) so MAVProxy falls
-    back to PARAM_REQUEST_LIST at once. Messages addressed to another system or component are ignored.
+    TIMESYNC (tc1 = 0) is answered with our boot time in ns, PING requests (target 0) are echoed to the sender.
+    Flight logs (LOG_*) and MAVFTP go to :attr:`MavlinkVehicle.file_services` (:mod:`.file_services`) when the
+    daemon sets it; without it FILE_TRANSFER_PROTOCOL requests get a NAK (OpenFileRO: FileNotFound, others:
+    UnknownCommand), so MAVProxy falls back to PARAM_REQUEST_LIST at once. Messages addressed to another system or
+    component are ignored.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ from ..mavlink.mission_server import MissionServer, statustext_msg
 from ..mavlink.param_server import ParamServer, ParamStore
 from ..mission.items import INT32_MAX, Mission
 from .clock import BootClock
+from .file_services import MESSAGES as FILE_MESSAGES
 from .vehicle_logic import (
     FORCE_ARM_MAGIC, FORCE_ARM_QGC, ArmedChanged, Autopilot, CurrentItem, Event, FlightMode, HomeChanged,
     ItemReached, LandedChanged, ModeChanged, StatusText, Verdict, base_mode_flags, mode_from_custom_mode,
@@ -288,6 +291,7 @@ class MavlinkVehicle:
         self._cmd_cache: dict[tuple, tuple[float, int]] = {}
         self._syncing = False
         self._mc_key: tuple | None = None
+        self.file_services = None   # FileServices (flight logs, MAVFTP), set by the daemon
         self._producers: dict[int, Callable[[float], Any]] = {
             C.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             C.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
@@ -356,6 +360,8 @@ class MavlinkVehicle:
             return []
         self._peer_link[src] = link
         self.counters["rx"] += 1
+        if self.file_services is not None and kind in FILE_MESSAGES:
+            return [Out(ln, m) for ln, m in self.file_services.handle(msg, now, link)]
         handler = self._handlers.get(kind)
         if handler is None:
             self.counters["rx_ignored"] += 1
@@ -385,11 +391,16 @@ class MavlinkVehicle:
                     out.append(Out(i, self._producers[mid](now)))
                 except (ValueError, OverflowError):   # a non-finite state (diverged): skip, never crash
                     self.counters["telemetry_errors"] += 1
+        if self.file_services is not None:
+            out += [Out(ln, m) for ln, m in self.file_services.tick(now)]
         return out
 
     def next_due(self) -> float:
-        """Wall time of the next scheduled telemetry message on any link."""
-        return min((ln.schedule.next_due() for ln in self.links), default=math.inf)
+        """Wall time of the next scheduled telemetry message on any link (soon, while a file transfer streams)."""
+        due = min((ln.schedule.next_due() for ln in self.links), default=math.inf)
+        if self.file_services is not None and self.file_services.busy():
+            due = min(due, self.clock.now() + 0.002)
+        return due
 
     def _route(self, msg: Any) -> int | None:
         ts = getattr(msg, "target_system", None)
@@ -797,7 +808,8 @@ class MavlinkVehicle:
 
     def autopilot_version(self, now: float) -> Any:
         """AUTOPILOT_VERSION (capabilities, PX4-style version, non-zero uid)."""
-        return M.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, list(b"fahexsit"),
+        caps = CAPABILITIES | (C.MAV_PROTOCOL_CAPABILITY_FTP if self.file_services is not None else 0)
+        return M.MAVLink_autopilot_version_message(caps, FLIGHT_SW_VERSION, 0, 0, 0, list(b"fahexsit"),
                                                    [0] * 8, [0] * 8, 0, 0, self.uid, [0] * 18)
 
     def _sys_status(self, now: float) -> Any:

@@ -84,6 +84,8 @@ def build_param_store(vehicle: VehicleConfig, *, sysid: int, speedup: float, con
     d("BAT_CRIT_THR", REAL32, 0.07, min=0.03, max=0.3, unit="", description="critical battery (state of charge)")
     d("BAT_EMERGEN_THR", REAL32, 0.05, min=0.0, max=0.2, unit="", description="emergency battery (state of charge)")
     d("SIM_BATT_CAP_AH", REAL32, 5.0, min=0.01, max=100.0, unit="Ah", description="simulated pack capacity")
+    d("SDLOG_MODE", INT32, 0, min=-1, max=0,
+      description="flight logs: 0 one ULog per arm -> disarm (PX4's default), -1 none (docs/mavlink.md)")
     # ---- takeoff, mission, RTL, landing
     d("MIS_TAKEOFF_ALT", REAL32, 2.5, min=0.5, max=500.0, unit="m",
       description="takeoff altitude above home (NAV_TAKEOFF with NaN altitude, MAVSDK takeoff)")

@@ -93,7 +93,7 @@ class Sitl:
         ``signing setup``). ``key`` is then the 32-byte key for your client (``connect()`` sets it up).
     home : start position, ``(lat, lon, alt_amsl[, yaw_deg])`` or ``"lat,lon,alt[,yaw]"``.
     sysid : MAVLink system id (default: 1, 2, 3, ... in the order vehicles are made in this process).
-    workdir : where the tlog, the daemon log and the stats go (default: a new temporary directory).
+    workdir : where the tlog, the daemon log, the stats and the flight logs go (default: a new temporary directory).
     extra_args : more ``fahex-sitl run`` options, e.g. ``("--seed", "3")``.
     links : ``fahex-sitl run`` link options to use instead of the two ``--out`` links, e.g. ``["--listen", "5760"]``
         or ``[]`` for PX4's default ports; ``pymavlink_url`` and ``mavsdk_url`` (and ``connect()``) are then None.
@@ -105,6 +105,7 @@ class Sitl:
         ``add_any_connection`` (each link has one client: both listen on a port the vehicle sends to).
     sysid : the vehicle's MAVLink system id.
     tlog_path, log_path : the ``.tlog`` of every packet in both directions, and the daemon's stderr.
+    log_dir : the ``--log-dir`` of the ULog flight logs (``workdir/log``).
     stats : the run summary (dict, as ``--stats-json``) once stopped, else None.
     returncode : the exit status once stopped, else None.
     """
@@ -124,6 +125,7 @@ class Sitl:
         self.tlog_path = self.workdir / f"sitl_{self.sysid}.tlog"
         self.log_path = self.workdir / f"sitl_{self.sysid}.log"
         self.stats_path = self.workdir / f"sitl_{self.sysid}_stats.json"
+        self.log_dir = self.workdir / "log"
         self.key: bytes | None = None
         self.ready_timeout = float(ready_timeout)
         self.stats: dict | None = None
@@ -148,7 +150,8 @@ class Sitl:
                      f"127.0.0.1:{mavsdk_port}"]
         # the caller's options come last, so that they win (argparse keeps the last value of an option)
         args = ["run", "--instance", str(self.sysid - 1), "--speedup", f"{self.speedup:g}",
-                "--tlog", str(self.tlog_path), "--stats-json", str(self.stats_path), *map(str, links)]
+                "--tlog", str(self.tlog_path), "--stats-json", str(self.stats_path),
+                "--log-dir", str(self.log_dir), *map(str, links)]
         if mission is not None:
             args += ["--mission", str(self._mission_file(mission))]
         for name, value in (params or {}).items():

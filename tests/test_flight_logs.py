@@ -1,0 +1,214 @@
+"""Flight logs in one process: the ULog writer read back by pyulog, a flown arm → disarm logged by the
+:class:`FlightLogger`, and the LOG_* protocol (:class:`LogServer`) listing, downloading and erasing it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as M
+
+from fahex_sitl.logging.flight_log import TOPICS, FlightLogger, log_path_for
+from fahex_sitl.logging.ulog import ULogWriter
+from fahex_sitl.mavlink.log_server import LOG_DATA_LEN, LogServer, list_logs
+from fahex_sitl.model.vehicle import default_vehicle
+from fahex_sitl.sitl.engine import ClosedLoop
+from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame
+from fahex_sitl.sitl.params import build_param_store
+from fahex_sitl.sitl.vehicle_logic import Autopilot
+from sitl_helpers import test_controllers
+
+pyulog = pytest.importorskip("pyulog")
+
+UNIX0 = 1.7e9 + 3723.0     # 2023-11-14 23:15:23 UTC, a fake UTC clock
+
+
+def test_ulog_writer_round_trip(tmp_path):
+    path = tmp_path / "x.ulg"
+    w = ULogWriter(path, 1000)
+    t = w.add_topic("vehicle_attitude", [("uint64_t", "timestamp"), ("float[4]", "q"), ("bool", "ok"),
+                                         ("char[4]", "tag"), ("double", "lat")])
+    w.add_info("sys_name", "PX4")
+    w.add_info("time_ref_utc", -3600, "int32_t")
+    w.add_param("MIS_TAKEOFF_ALT", 2.5, is_int=False)
+    w.add_param("SYS_AUTOSTART", 6001, is_int=True)
+    for i in range(20):
+        w.write(t, [1000 + 1000 * i, 1.0, 0.0, 0.0, float(i), i % 2 == 0, b"ab", 47.0 + 1e-9 * i])
+    w.log("WARNING", "low battery", 5000)
+    with pytest.raises(RuntimeError, match="definitions"):
+        w.add_param("LATE", 1, is_int=True)
+    w.close()
+    u = pyulog.ULog(str(path))
+    d = u.get_dataset("vehicle_attitude").data
+    assert u.start_timestamp == 1000 and u.last_timestamp == 20000
+    assert list(d["q[3]"]) == [float(i) for i in range(20)] and list(d["ok"][:3]) == [1, 0, 1]
+    assert d["lat"][19] == 47.0 + 1e-9 * 19      # double precision survives
+    assert u.msg_info_dict["sys_name"] == "PX4" and u.msg_info_dict["time_ref_utc"] == -3600
+    assert u.initial_parameters == {"MIS_TAKEOFF_ALT": 2.5, "SYS_AUTOSTART": 6001}
+    [m] = u.logged_messages
+    assert (m.timestamp, m.message, m.log_level_str()) == (5000, "low battery", "WARNING")
+
+
+@pytest.mark.parametrize("fields, match", [
+    ([("float", "x")], "first field"),
+    ([("uint64_t", "timestamp"), ("float16", "x")], "unknown field type"),
+    ([("uint64_t", "timestamp"), ("float[0]", "x")], "array length"),
+])
+def test_ulog_writer_refuses_bad_formats(tmp_path, fields, match):
+    w = ULogWriter(tmp_path / "bad.ulg", 0)
+    with pytest.raises(ValueError, match=match):
+        w.add_topic("t", fields)
+    w.close()
+
+
+class _Vehicle:
+    """A real closed loop and autopilot with a flight logger, advanced by hand (50 Hz autopilot)."""
+
+    def __init__(self, log_dir):
+        v = default_vehicle()
+        self.loop = ClosedLoop(v, test_controllers(v))
+        self.params = build_param_store(v, sysid=1, speedup=10.0, control_hz=500, physics_hz=1000)
+        self.ap = Autopilot(self.loop, self.params, LocalFrame(DEFAULT_HOME))
+        self.unix = UNIX0
+        self.log = FlightLogger(self.ap, self.params, log_dir, unix_time=lambda: self.unix, sw_version=7)
+        self.wall = 0.0
+
+    def fly(self, sim_s: float, until=None) -> None:
+        for _ in range(int(round(sim_s / 0.02))):
+            self.loop.advance_ticks(10)
+            self.wall += 0.002
+            self.ap.update(self.loop.t, self.wall)
+            self.log.update(self.loop.t)
+            if until is not None and until():
+                return
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory):
+    """One flight: 1 s on the ground, arm, takeoff to 2.5 m, land, auto-disarm; then a second, short arming."""
+    log_dir = tmp_path_factory.mktemp("logs")
+    v = _Vehicle(log_dir)
+    v.fly(1.0)
+    assert v.ap.arm().ok
+    t_arm = v.loop.t
+    assert v.ap.takeoff(2.5).ok
+    v.fly(8.0, until=lambda: -v.ap.state.pos_ned[2] > 2.3)
+    v.fly(1.0)
+    assert v.ap.land().ok
+    v.fly(20.0, until=lambda: not v.ap.armed)
+    assert not v.ap.armed
+    t_disarm = v.loop.t
+    v.fly(0.5)
+    first = v.log.finished[-1]
+    v.unix += 60.0
+    assert v.ap.arm().ok
+    v.fly(0.4)
+    assert v.ap.disarm().ok
+    v.fly(0.1)
+    return v, first, t_arm, t_disarm
+
+
+def test_a_flight_writes_one_ulog_per_arming(flown):
+    v, first, t_arm, t_disarm = flown
+    assert [p.name for p in v.log.finished] == ["23_15_23.ulg", "23_16_23.ulg"]
+    assert first.parent.name == "2023-11-14" and not v.log.active
+    u = pyulog.ULog(str(first))
+    names = {d.name for d in u.data_list}
+    assert names == set(TOPICS)
+    # the log spans the armed period (one autopilot update, 20 ms, either side)
+    assert u.start_timestamp * 1e-6 == pytest.approx(t_arm, abs=0.021)
+    assert u.last_timestamp * 1e-6 == pytest.approx(t_disarm, abs=0.021)
+    lpos = u.get_dataset("vehicle_local_position").data
+    assert -lpos["z"].min() > 2.3 and abs(lpos["z"][-1]) < 0.2           # took off and landed
+    dt = np.diff(u.get_dataset("vehicle_attitude").data["timestamp"]) * 1e-6
+    # 50 ms asked, sampled on the 20 ms update grid: 40 or 60 ms apart, 50 ms on average (1 µs rounding)
+    assert np.all((np.abs(dt - 0.04) < 2e-6) | (np.abs(dt - 0.06) < 2e-6))
+    assert dt.mean() == pytest.approx(0.05, abs=0.002)
+    motors = u.get_dataset("actuator_motors").data
+    f_max = v.loop.vehicle.f_max
+    hover = v.loop.vehicle.mass * 9.81 / (6 * f_max)      # each rotor's share of the weight
+    assert 0.9 * hover < motors["control[0]"].max() <= 1.0 and math.isnan(motors["control[6]"][0])
+    rot = u.get_dataset("rotor_status").data
+    assert np.allclose(rot["thrust_n[2]"] / f_max, u.get_dataset("actuator_motors").data["control[2]"],
+                       atol=1e-6)   # float32 of the same number
+    status = u.get_dataset("vehicle_status").data
+    assert set(status["nav_state"]) >= {17, 18} and status["arming_state"][0] == 2   # takeoff, land; armed
+    sp = u.get_dataset("vehicle_local_position_setpoint").data
+    assert sp["z"].min() == pytest.approx(-2.5, abs=0.05)
+    assert u.get_dataset("payload_status").data["attached"].max() == 0     # flown without the payload
+    assert u.initial_parameters["MIS_TAKEOFF_ALT"] == pytest.approx(2.5)
+    assert u.msg_info_dict["sys_name"] == "PX4" and u.msg_info_dict["ver_sw_release"] == 7
+    gps = u.get_dataset("vehicle_gps_position").data
+    assert gps["time_utc_usec"][0] * 1e-6 == pytest.approx(UNIX0, abs=0.05)
+
+
+def test_sdlog_mode_off_writes_nothing(tmp_path):
+    v = _Vehicle(tmp_path)
+    assert v.params.set("SDLOG_MODE", -1).ok
+    assert v.ap.arm().ok
+    v.fly(0.2)
+    assert v.ap.disarm().ok
+    v.fly(0.1)
+    assert v.log.finished == [] and list(tmp_path.iterdir()) == []
+
+
+def test_log_names_do_not_collide(tmp_path):
+    p = log_path_for(tmp_path, UNIX0)
+    p.parent.mkdir(parents=True)
+    p.write_bytes(b"")
+    assert log_path_for(tmp_path, UNIX0).name == "23_15_23_1.ulg"
+
+
+def _msg(m, src=(245, 190)):
+    """A message as if received (its source set)."""
+    mav = M.MAVLink(None, srcSystem=src[0], srcComponent=src[1])
+    return mav.parse_char(m.pack(mav))
+
+
+def _pump(srv: LogServer, t0: float, seconds: float = 5.0) -> list:
+    out, t = [], t0
+    while srv.busy() and t < t0 + seconds:
+        t += 0.005
+        out += srv.tick(t)
+    return out
+
+
+def test_log_protocol_lists_downloads_and_erases(flown, tmp_path):
+    v, first, *_ = flown
+    srv = LogServer(first.parent.parent, active=lambda: None)
+    srv.handle(_msg(M.MAVLink_log_request_list_message(1, 1, 0, 0xFFFF)), 0.0)
+    entries = _pump(srv, 0.0)
+    assert [(e.id, e.num_logs, e.last_log_num) for e in entries] == [(0, 2, 1), (1, 2, 1)]
+    assert entries[0].size == first.stat().st_size and entries[0].time_utc == int(UNIX0)
+    # a whole log in one request, then a middle part, as MAVSDK asks for it chunk by chunk
+    srv.handle(_msg(M.MAVLink_log_request_data_message(1, 1, 0, 0, 0xFFFFFFFF)), 1.0)
+    data = _pump(srv, 1.0, 60.0)
+    blob = b"".join(bytes(d.data[:d.count]) for d in data)
+    assert blob == first.read_bytes()
+    assert all(d.count == LOG_DATA_LEN for d in data[:-1]) and [d.ofs for d in data[:3]] == [0, 90, 180]
+    srv.handle(_msg(M.MAVLink_log_request_data_message(1, 1, 0, 900, 200)), 70.0)
+    part = _pump(srv, 70.0)
+    assert [(d.ofs, d.count) for d in part] == [(900, 90), (990, 90), (1080, 20)]
+    srv.handle(_msg(M.MAVLink_log_request_data_message(1, 1, 0, 10 ** 9, 90)), 80.0)
+    [end] = _pump(srv, 80.0)
+    assert end.count == 0                 # past the end: an empty LOG_DATA
+    srv.handle(_msg(M.MAVLink_log_request_data_message(1, 1, 7, 0, 90)), 90.0)
+    assert _pump(srv, 90.0) == [] and srv.counters["log_data_bad_id"] == 1   # unknown id: ignored, as PX4
+    srv.handle(_msg(M.MAVLink_log_request_end_message(1, 1)), 91.0)
+    assert not srv.busy()
+    # erase keeps the log being written; with no log left the list is one entry with num_logs 0
+    import shutil
+
+    root = tmp_path / "copy"
+    shutil.copytree(first.parent.parent, root)
+    active = list_logs(root)[1]
+    srv = LogServer(root, active=lambda: active)
+    srv.handle(_msg(M.MAVLink_log_erase_message(1, 1)), 0.0)
+    assert list_logs(root) == [active]
+    srv = LogServer(root)
+    srv.handle(_msg(M.MAVLink_log_erase_message(1, 1)), 0.0)
+    assert list_logs(root) == [] and list(root.iterdir()) == []
+    srv.handle(_msg(M.MAVLink_log_request_list_message(1, 1, 0, 0xFFFF)), 1.0)
+    [e] = _pump(srv, 1.0)
+    assert (e.id, e.num_logs) == (0, 0)
