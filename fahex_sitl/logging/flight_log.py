@@ -142,6 +142,8 @@ class FlightLogger:
         self._t0_sim = 0.0
         self._armed_at_us = 0
         self.path: Path | None = None
+        self._closing = False        # disarmed: the log ends at the next update (after the disarm's messages)
+        self._pending: list[tuple[int, str, float]] = []   # STATUSTEXT while no log is open (the arming's)
         self.finished: list[Path] = []
         self.errors = 0
 
@@ -154,15 +156,17 @@ class FlightLogger:
 
     # ---- life cycle ----------------------------------------------------------------------------------------------
     def update(self, t_sim: float) -> None:
-        """After an autopilot update: start a log on arming, sample the topics that are due, end it on disarming."""
+        """After an autopilot update: start a log on arming, sample the topics that are due, end it on disarming (at
+        the next update, so that the messages sent with the disarm are in it)."""
         try:
+            if self._closing:
+                self.close()
             armed = bool(self.ap.armed)
             if armed and self._w is None and self.enabled():
                 self._open(t_sim)
             if self._w is not None:
                 self._sample(t_sim)
-                if not armed:
-                    self.close()
+                self._closing = not armed
         except OSError:     # a full disk or a removed directory must not stop the vehicle: logging stops
             self.errors += 1
             self._abandon()
@@ -190,6 +194,10 @@ class FlightLogger:
         self._next = dict.fromkeys(TOPICS, -math.inf)
         self._last_change = {}
         w.log("INFO", f"[logger] {path.parent.name}/{path.name}", self._armed_at_us)
+        for severity, text, t in self._pending:    # what was said while arming (the command came first)
+            if t >= t_sim - 1.0:
+                w.log(severity, text, self._armed_at_us)
+        self._pending = []
 
     def close(self) -> None:
         """End the current log (disarm, or the daemon stops while armed)."""
@@ -197,7 +205,7 @@ class FlightLogger:
             return
         self._w.close()
         self.finished.append(self.path)
-        self._w = None
+        self._w, self._closing = None, False
 
     def _abandon(self) -> None:
         if self._w is not None:
@@ -205,16 +213,17 @@ class FlightLogger:
                 self._w.close()
             except OSError:
                 pass
-        self._w = None
+        self._w, self._closing = None, False
 
     def outputs(self, outs, t_sim: float) -> None:
         """What the vehicle sends, ``(link, message)``: every broadcast STATUSTEXT goes into the log."""
-        if self._w is None:
-            return
         for link, msg in outs:
             if link is None and msg.get_type() == "STATUSTEXT":
                 text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else str(msg.text)
-                self.statustext(int(msg.severity), text.rstrip("\0"), t_sim)
+                if self._w is None:
+                    self._pending = self._pending[-7:] + [(int(msg.severity), text.rstrip("\0"), t_sim)]
+                else:
+                    self.statustext(int(msg.severity), text.rstrip("\0"), t_sim)
 
     def statustext(self, severity: int, text: str, t_sim: float) -> None:
         """A broadcast STATUSTEXT, logged as PX4 logs its console messages."""
