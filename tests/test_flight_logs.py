@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -212,3 +213,61 @@ def test_log_protocol_lists_downloads_and_erases(flown, tmp_path):
     srv.handle(_msg(M.MAVLink_log_request_list_message(1, 1, 0, 0xFFFF)), 1.0)
     [e] = _pump(srv, 1.0)
     assert (e.id, e.num_logs) == (0, 0)
+
+
+def test_the_vehicle_serves_logs_and_ftp_on_the_link_asked(flown):
+    """MavlinkVehicle with the daemon's file services: LOG_* and FTP answered on the link they came on, the FTP root
+    with the parameter file and the mission as a plan (read back by the mission-file parser), FTP in AUTOPILOT_VERSION."""
+    from types import SimpleNamespace
+
+    from fahex_sitl.mavlink.ftp_server import OP
+    from fahex_sitl.mission.files import parse_plan
+    from fahex_sitl.mission.items import Mission, MissionItem
+    from fahex_sitl.sitl.clock import BootClock
+    from fahex_sitl.sitl.daemon import DaemonConfig, LinkConfig, _file_services
+    from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
+
+    v, first, *_ = flown
+    wall = [100.0]
+    clock = BootClock(source=lambda: wall[0])
+    mav = MavlinkVehicle(v.ap, v.params, clock, sysid=1, n_links=2)
+    cfg = DaemonConfig(links=(LinkConfig("a", ("127.0.0.1", 0)),), log_dir=first.parent.parent)
+    logger, mav.file_services = _file_services(SimpleNamespace(autopilot=v.ap, mav=mav, params=v.params), cfg)
+    item = MissionItem(0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 2.0, 0.0,
+                       math.nan, DEFAULT_HOME.lat_e7 + 1000, DEFAULT_HOME.lon_e7, 12.0)
+    assert mav.preload(Mission.from_items([item]))[0]
+    assert mav.autopilot_version(0.0).capabilities & M.MAV_PROTOCOL_CAPABILITY_FTP
+
+    def ftp(opcode, data=b"", seq=5, offset=0):
+        payload = struct.pack("<HBBBBBBI", seq, 0, OP[opcode], len(data), 0, 0, 0, offset) + data.ljust(239, b"\0")
+        outs = mav.handle(_msg(M.MAVLink_file_transfer_protocol_message(0, 1, 1, list(payload))), clock.now(), 1)
+        [(link, reply)] = [(ln, m) for ln, m in outs if m.get_type() == "FILE_TRANSFER_PROTOCOL"]
+        assert link == 1 and (reply.target_system, reply.target_component) == (245, 190)
+        r = bytes(reply.payload)
+        return r[3], r[12:12 + r[4]]
+
+    def fetch(path: bytes) -> bytes:
+        op, size = ftp("OpenFileRO", path)
+        assert op == OP["ACK"], path
+        blob = b""
+        while len(blob) < struct.unpack("<I", size)[0]:
+            blob += ftp("ReadFile", offset=len(blob))[1]
+        assert ftp("TerminateSession")[0] == OP["ACK"]
+        return blob
+
+    op, listing = ftp("ListDirectory", b"/")
+    names = [e.split(b"\t")[0] for e in listing.split(b"\0") if e]
+    assert op == OP["ACK"] and names == [b"Dlog", b"Fmission.plan", b"Fparameters.params"]
+    plan, _home = parse_plan(fetch(b"/mission.plan").decode())
+    assert len(plan) == 1 and plan[0].x == DEFAULT_HOME.lat_e7 + 1000 and plan[0].z == pytest.approx(12.0)
+    params = fetch(b"/fs/microsd/parameters.params").decode()
+    assert "1\t1\tSDLOG_MODE\t0\t6" in params and "\tMIS_TAKEOFF_ALT\t2.5" in params
+    assert fetch(b"/log/" + first.parent.name.encode() + b"/" + first.name.encode()) == first.read_bytes()
+    # the log protocol on link 0: entries come from the protocol timer, on that link only
+    assert mav.handle(_msg(M.MAVLink_log_request_list_message(1, 1, 0, 0xFFFF)), clock.now(), 0) == []
+    entries = []
+    for _ in range(20):
+        wall[0] += 0.01
+        entries += [(ln, m) for ln, m in mav.tick(clock.now()) if m.get_type() == "LOG_ENTRY"]
+    assert [(ln, m.id, m.num_logs) for ln, m in entries] == [(0, 0, 2), (0, 1, 2)]
+    assert mav.next_due() >= clock.now()     # nothing streams any more: no busy timer

@@ -38,7 +38,6 @@ import math
 import time
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
 
 from ..control import layout as CL
 from ..model import layout as L
