@@ -123,11 +123,13 @@ class FlightLogger:
     unix_time : the UTC clock (seconds; tests pass a fake).
     sw_version : the ``ver_sw_release`` info (PX4's packed version).
     sysid : the vehicle's MAVLink system id (in ``sys_uuid``).
+    announce : called with a line for the console when a log starts or fails (PX4's ``[logger]`` lines).
     """
 
     def __init__(self, autopilot, params, log_dir: str | Path, *, unix_time=time.time, sw_version: int = 0,
-                 sysid: int = 1):
+                 sysid: int = 1, announce=None):
         self.ap = autopilot
+        self.announce = announce
         self.sysid = int(sysid)
         self.params = params
         self.log_dir = Path(log_dir)
@@ -166,9 +168,11 @@ class FlightLogger:
             if self._w is not None:
                 self._sample(t_sim)
                 self._closing = not armed
-        except OSError:     # a full disk or a removed directory must not stop the vehicle: logging stops
+        except OSError as err:     # a full disk or a removed directory must not stop the vehicle: this log stops
             self.errors += 1
             self._abandon()
+            if self.announce is not None:
+                self.announce(f"[logger] cannot write the log: {err.strerror or err}")
 
     def _open(self, t_sim: float) -> None:
         now = float(self.unix_time())
@@ -197,13 +201,18 @@ class FlightLogger:
             if t >= t_sim - 1.0:
                 w.log(severity, text, self._armed_at_us)
         self._pending = []
+        if self.announce is not None:
+            self.announce(f"[logger] {path}")
 
     def close(self) -> None:
         """End the current log (disarm, or the daemon stops while armed)."""
         if self._w is None:
             return
-        self._w.close()
-        self.finished.append(self.path)
+        try:
+            self._w.close()
+            self.finished.append(self.path)
+        except OSError:
+            self.errors += 1
         self._w, self._closing = None, False
 
     def _abandon(self) -> None:

@@ -464,6 +464,11 @@ class SitlDaemon:
                 level, text = "INFO", f"Mission item {msg.seq} reached"
             print(f"fahex-sitl: {level:<5} [{self.loop.t:8.2f} s] {text}", file=sys.stderr, flush=True)
 
+    def _log_line(self, text: str) -> None:
+        """A flight-log line on the console (PX4: ``INFO [logger] ...``), with the simulated time."""
+        if not self.cfg.quiet:
+            print(f"fahex-sitl: INFO  [{self.loop.t:8.2f} s] {text}", file=sys.stderr, flush=True)
+
     def _dispatch(self, outs: list, now: float) -> None:
         self._console(outs)
         self.flight_log.outputs(outs, self.loop.t)
@@ -674,6 +679,7 @@ class SitlDaemon:
             counters.update({f"time_{k}_s": v for k, v in spent.items()})
             counters["time_other_s"] = max(0.0, wall - sum(spent.values()))
             counters["startup_s"] = self._startup_s
+            counters["flight_log_errors"] = self.flight_log.errors
             summary = RunSummary(reason, float(loop.t), wall, counters)
             self.flight_log.close()
             for tl in self.tlogs:
@@ -699,7 +705,8 @@ def _file_services(daemon: "SitlDaemon", cfg: DaemonConfig):
     from .mavlink_vehicle import FLIGHT_SW_VERSION
 
     ap, mav = daemon.autopilot, daemon.mav
-    logger = FlightLogger(ap, daemon.params, cfg.log_dir, sw_version=FLIGHT_SW_VERSION, sysid=cfg.sysid)
+    logger = FlightLogger(ap, daemon.params, cfg.log_dir, sw_version=FLIGHT_SW_VERSION, sysid=cfg.sysid,
+                          announce=getattr(daemon, "_log_line", None))
 
     def plan() -> bytes:
         h = ap.home
