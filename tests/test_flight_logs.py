@@ -271,3 +271,47 @@ def test_the_vehicle_serves_logs_and_ftp_on_the_link_asked(flown):
         entries += [(ln, m) for ln, m in mav.tick(clock.now()) if m.get_type() == "LOG_ENTRY"]
     assert [(ln, m.id, m.num_logs) for ln, m in entries] == [(0, 0, 2), (0, 1, 2)]
     assert mav.next_due() >= clock.now()     # nothing streams any more: no busy timer
+
+
+def test_payload_status_reports_the_cable_payload(tmp_path):
+    """With the paper's cable payload hanging still under a hovering vehicle: the winch's cable length, the tension of
+    the hanging mass and the payload's position, in a log pyulog reads."""
+    from types import SimpleNamespace
+
+    from fahex_sitl.model import layout as L
+    from fahex_sitl.model.params import WinchProfile, initial_state
+
+    v = default_vehicle()
+    y0 = initial_state(pos_ned=(0.0, 0.0, -5.0))
+    loop = ClosedLoop(v, test_controllers(v), payload=True, winch=WinchProfile(1.0, 2.0, 0.2, 1.0), ground=False,
+                      state=y0)
+    loop.cmd[0:3] = y0[L.POS]
+    loop.arm(True)
+    loop.advance(2.0)            # the pay-out (0.2 s .. 1.2 s) is over, the payload hangs still
+    params = build_param_store(v, sysid=1, speedup=1.0, control_hz=500, physics_hz=1000)
+    state = SimpleNamespace(pos_ned=loop.y[L.POS].copy(), q_nb=(1.0, 0.0, 0.0, 0.0), omega_b=np.zeros(3),
+                            rotor_thrust=np.zeros(6), rotor_speed=np.zeros(6), yaw=0.0, on_ground=False)
+    ap = SimpleNamespace(loop=loop, state=state, armed=True)
+    w = ULogWriter(tmp_path / "p.ulg", 0)
+    logger = FlightLogger(ap, params, tmp_path)
+    topic = w.add_topic("payload_status", TOPICS["payload_status"][1])
+    w.write(topic, logger._v_payload_status(int(loop.t * 1e6), ap, state))
+    w.close()
+    d = pyulog.ULog(str(tmp_path / "p.ulg")).get_dataset("payload_status").data
+    m_payload = float(loop.p[L.P_PAY_M])
+    assert d["attached"][0] == 1 and d["cable_length_m"][0] == pytest.approx(2.0)
+    assert d["tension_n"][0] == pytest.approx(m_payload * 9.81, rel=0.01)   # hanging still: m g (measured 0.04 %)
+    assert d["cable_direction[2]"][0] == pytest.approx(1.0, abs=1e-6)       # straight down
+    assert d["payload_position[2]"][0] == pytest.approx(loop.y[2] + 2.0, abs=1e-4)
+
+
+def test_a_log_that_cannot_be_written_stops_logging_not_the_vehicle(tmp_path):
+    blocker = tmp_path / "not_a_dir"
+    blocker.write_text("")
+    lines = []
+    v = _Vehicle(blocker)
+    v.log.announce = lines.append
+    assert v.ap.arm().ok
+    v.fly(0.2)
+    assert v.ap.armed and v.log.errors == 1 and not v.log.active and v.log.finished == []
+    assert lines and lines[0].startswith("[logger] cannot write the log")

@@ -143,6 +143,7 @@ class FlightLogger:
         self._t0_sim = 0.0
         self._armed_at_us = 0
         self.path: Path | None = None
+        self._gave_up = False        # a write failed: no new log before the next arming
         self._closing = False        # disarmed: the log ends at the next update (after the disarm's messages)
         self._pending: list[tuple[int, str, float]] = []   # STATUSTEXT while no log is open (the arming's)
         self.finished: list[Path] = []
@@ -163,7 +164,9 @@ class FlightLogger:
             if self._closing:
                 self.close()
             armed = bool(self.ap.armed)
-            if armed and self._w is None and self.enabled():
+            if not armed:
+                self._gave_up = False
+            if armed and self._w is None and not self._gave_up and self.enabled():
                 self._open(t_sim)
             if self._w is not None:
                 self._sample(t_sim)
@@ -171,6 +174,7 @@ class FlightLogger:
         except OSError as err:     # a full disk or a removed directory must not stop the vehicle: this log stops
             self.errors += 1
             self._abandon()
+            self._gave_up = True       # until the next arming
             if self.announce is not None:
                 self.announce(f"[logger] cannot write the log: {err.strerror or err}")
 
