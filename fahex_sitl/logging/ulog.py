@@ -50,8 +50,9 @@ class Topic:
 
     name: str
     msg_id: int
-    packer: struct.Struct
+    packer: struct.Struct       # the whole ``D`` message: header (size, type, msg_id), then the fields
     n_values: int
+    header: tuple[int, int, int]   # (payload size, ord("D"), msg_id)
 
 
 class ULogWriter:
@@ -97,7 +98,7 @@ class ULogWriter:
             raise ValueError(f"topic {name!r} declared twice")
         if not fields or fields[0] != ("uint64_t", "timestamp"):
             raise ValueError(f"topic {name!r}: the first field must be ('uint64_t', 'timestamp')")
-        codes, n_values = ["<"], 0
+        codes, n_values = ["<HBH"], 0
         for ftype, fname in fields:
             base, count = _field(ftype)
             if base not in TYPE_CODES:
@@ -111,7 +112,9 @@ class ULogWriter:
         fmt = f"{name}:" + "".join(f"{t} {n};" for t, n in fields)
         self._msg(b"F", fmt.encode())
         self._formats.add(name)
-        topic = Topic(name, len(self._topics), struct.Struct("".join(codes)), n_values)
+        packer = struct.Struct("".join(codes))
+        msg_id = len(self._topics)
+        topic = Topic(name, msg_id, packer, n_values, (packer.size - 3, ord("D"), msg_id))
         self._topics[name] = topic
         return topic
 
@@ -146,8 +149,7 @@ class ULogWriter:
         """One data record of ``topic`` (``values`` flat, in field order, arrays expanded; timestamp first)."""
         if not self._in_data:
             self._start_data()
-        payload = topic.packer.pack(*values)
-        self._f.write(struct.pack("<HBH", len(payload) + 2, ord("D"), topic.msg_id) + payload)
+        self._f.write(topic.packer.pack(*topic.header, *values))
 
     def log(self, level: str | int, text: str, timestamp_us: int) -> None:
         """A logged string (``L``), as PX4's console messages appear in a log."""
