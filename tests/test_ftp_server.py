@@ -212,3 +212,36 @@ def test_fuzzed_paths_never_leave_the_root(tree, parts, lead, junk):
             data = parse(srv.handle(req("ReadFile", size=MAX_DATA), 0.0))["data"]
             assert b"secret" not in data
         srv.handle(req("ResetSessions"), 0.0)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(payload=st.binary(max_size=260), opcode=st.sampled_from(sorted(OP.values()) + [16, 77, 255]))
+def test_fuzzed_requests_get_an_answer_never_an_exception(tree, payload, opcode):
+    srv, *_ = tree
+    raw = payload[:3] + bytes([opcode]) + payload[4:]
+    reply = srv.handle(raw, 0.0)
+    if reply is not None:
+        assert len(reply) == 12 + MAX_DATA and parse(reply)["opcode"] in (OP["ACK"], OP["NAK"])
+    for t in (0.1, 0.2):
+        for p in srv.tick(t):
+            assert parse(p)["req"] == OP["BurstReadFile"]
+    srv.handle(req("ResetSessions"), 0.3)
+
+
+def test_an_unreadable_file_is_nak_fail_errno(tree, monkeypatch):
+    """The file system refusing (here: open() raising EACCES, since the tests may run as root, who reads anything)
+    is NAK FailErrno with the errno, as PX4 answers; the server goes on serving."""
+    import errno
+
+    import fahex_sitl.mavlink.ftp_server as ftp_server
+
+    srv, *_ = tree
+
+    def refuse(*_a, **_k):
+        raise PermissionError(errno.EACCES, "Permission denied")
+
+    monkeypatch.setattr(ftp_server, "open", refuse, raising=False)
+    r = parse(srv.handle(req("OpenFileRO", b"/log/2026-01-02/10_00_00.ulg"), 0.0))
+    assert r["opcode"] == OP["NAK"] and list(r["data"]) == [ERR["FailErrno"], errno.EACCES]
+    monkeypatch.undo()
+    assert parse(srv.handle(req("OpenFileRO", b"/log/2026-01-02/10_00_00.ulg"), 0.0))["opcode"] == OP["ACK"]

@@ -148,6 +148,10 @@ class FtpServer:
         except FtpError as err:
             self.counters["nak"] = self.counters.get("nak", 0) + 1
             return _pack(seq + 1, session, OP["NAK"], opcode, offset, bytes([err.code]))
+        except OSError as err:      # the file system said no (permissions, a file gone): FailErrno, as PX4
+            self.counters["nak"] = self.counters.get("nak", 0) + 1
+            return _pack(seq + 1, session, OP["NAK"], opcode, offset,
+                         bytes([ERR["FailErrno"], (err.errno or 0) & 0xFF]))
         if reply is None:
             return None
         return _pack(seq + 1, session, OP["ACK"], opcode, offset, reply)
@@ -229,10 +233,7 @@ class FtpServer:
             blob = self.files[node.name]()
             self._session = _Session(blob, None, len(blob))
         elif node.kind == "real" and stat.S_ISREG(os.stat(node.path).st_mode):
-            try:
-                f = open(node.path, "rb")
-            except OSError:
-                raise FtpError("FileNotFound") from None
+            f = open(node.path, "rb")       # an OSError is NAK FailErrno (handle)
             self._session = _Session(None, f, os.fstat(f.fileno()).st_size)
         else:
             raise FtpError("FileNotFound")
@@ -281,8 +282,10 @@ class FtpServer:
             b["seq"] = (seq + 1) & 0xFFFF
             try:
                 chunk = self._chunk(offset)
-            except FtpError as err:      # EOF: the burst ends with a NAK, as in PX4
-                out.append(_pack(seq, 0, OP["NAK"], OP["BurstReadFile"], offset, bytes([err.code])))
+            except (FtpError, OSError) as err:      # EOF (or a read error): the burst ends with a NAK, as in PX4
+                code = bytes([err.code]) if isinstance(err, FtpError) else bytes([ERR["FailErrno"], (err.errno or 0)
+                                                                                 & 0xFF])
+                out.append(_pack(seq, 0, OP["NAK"], OP["BurstReadFile"], offset, code))
                 self._burst = None
                 break
             b["offset"] += len(chunk)

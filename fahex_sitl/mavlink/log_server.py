@@ -86,6 +86,17 @@ class LogServer:
     # ---- requests ------------------------------------------------------------------------------------------------
     def handle(self, msg: Any, now: float) -> list:
         """One request; the answers come from :meth:`tick`."""
+        try:
+            self._handle(msg)
+        except OSError:       # an unreadable log directory: no logs (the vehicle keeps going)
+            self._count("log_os_errors")
+            self._stop_data()
+            self._logs = []
+            if msg.get_type() == "LOG_REQUEST_LIST":
+                self._list_next = self._list_last = 0      # the "no logs" entry
+        return []
+
+    def _handle(self, msg: Any) -> None:
         kind = msg.get_type()
         self._peer = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
         if kind == "LOG_REQUEST_LIST":
@@ -107,7 +118,6 @@ class LogServer:
             self._stop_data()
             self._list_next = self._list_last = -1
             self._logs = None
-        return []
 
     def _request_data(self, log_id: int, ofs: int, count: int) -> None:
         if self._logs is None:
