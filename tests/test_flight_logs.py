@@ -143,6 +143,17 @@ def test_a_flight_writes_one_ulog_per_arming(flown):
     gps = u.get_dataset("vehicle_gps_position").data
     assert gps["time_utc_usec"][0] * 1e-6 == pytest.approx(UNIX0, abs=0.05)
 
+    # loaded as PX4 Flight Review loads a log (its topic filter, string errors ignored) and read as it reads them
+    fr = pyulog.ULog(str(first), ["vehicle_gps_position", "vehicle_local_position", "vehicle_attitude",
+                                  "vehicle_attitude_setpoint", "vehicle_status", "actuator_motors",
+                                  "vehicle_thrust_setpoint", "battery_status"], disable_str_exceptions=True)
+    assert fr.msg_info_dict["ver_data_format"] >= 2         # Flight Review then reads latitude_deg, not lat
+    g = fr.get_dataset("vehicle_gps_position").data
+    assert g["latitude_deg"][0] == pytest.approx(DEFAULT_HOME.lat_deg, abs=1e-6)
+    assert g["altitude_msl_m"][0] == pytest.approx(DEFAULT_HOME.alt_m, abs=0.5)
+    modes = [m for _t, m in fr.get_dataset("vehicle_status").list_value_changes("nav_state")]
+    assert modes[:3] == [17, 4, 18]       # Takeoff, Hold (takeoff done), Land: Flight Review's mode bar
+
 
 def test_sdlog_mode_off_writes_nothing(tmp_path):
     v = _Vehicle(tmp_path)

@@ -190,6 +190,8 @@ class FlightLogger:
                            ("sys_mcu", "simulation (fahex_sitl)")):
             w.add_info(key, value)
         w.add_info("ver_sw_release", self.sw_version, "uint32_t")
+        # PX4's data-format version 2: vehicle_gps_position carries latitude_deg etc. (what Flight Review expects)
+        w.add_info("ver_data_format", 2, "uint32_t")
         # time_ref_utc: UTC offset of the local time (s); 0 = the timestamps' UTC is time_utc_usec
         w.add_info("time_ref_utc", 0, "int32_t")
         for name in self.params:
