@@ -107,7 +107,8 @@ class _Daemon:
         self.tmp = tempfile.TemporaryDirectory(prefix="fahex_bench_")
         self.stats_path = Path(self.tmp.name) / "stats.json"
         cmd = [sys.executable, "-m", "fahex_sitl.cli", "run", "--no-gcs", "--no-api", "--quiet",
-               "--listen", f"127.0.0.1:{self.port}", "--speedup", str(speedup), "--stats-json", str(self.stats_path)]
+               "--listen", f"127.0.0.1:{self.port}", "--speedup", str(speedup), "--stats-json", str(self.stats_path),
+               "--log-dir", str(Path(self.tmp.name) / "log")]     # the flight logs go with the rest, not to ./log
         self.cmd = cmd + list(args)
         self.stats: dict = {}
 
