@@ -39,6 +39,8 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+import numpy as np
+
 from ..control import layout as CL
 from ..model import layout as L
 from ..model.dynamics import winch
@@ -97,6 +99,7 @@ TOPICS: dict[str, tuple[float, list[tuple[str, str]]]] = {
 }
 _ON_CHANGE_KEEPALIVE_S = 1.0
 _NAN12 = [math.nan] * 12
+_ZERO6 = [0.0] * 6
 
 
 def log_path_for(log_dir: Path, unix_s: float) -> Path:
@@ -137,8 +140,7 @@ class FlightLogger:
         self.sw_version = int(sw_version)
         self._w: ulog.ULogWriter | None = None
         self._topics: dict[str, ulog.Topic] = {}
-        self._next: dict[str, float] = {}
-        self._last_change: dict[str, tuple] = {}
+        self._sched: list[list] = []
         self._t0_unix = 0.0
         self._t0_sim = 0.0
         self._armed_at_us = 0
@@ -200,8 +202,8 @@ class FlightLogger:
         self._w, self.path = w, path
         self._t0_unix, self._t0_sim = now, t_sim
         self._armed_at_us = int(t_sim * 1e6)
-        self._next = dict.fromkeys(TOPICS, -math.inf)
-        self._last_change = {}
+        self._sched = [[-math.inf, interval, getattr(self, "_v_" + name), self._topics[name], None]
+                       for name, (interval, _fields) in TOPICS.items()]
         w.log("INFO", f"[logger] {path.parent.name}/{path.name}", self._armed_at_us)
         for severity, text, t in self._pending:    # what was said while arming (the command came first)
             if t >= t_sim - 1.0:
@@ -250,34 +252,26 @@ class FlightLogger:
 
     # ---- sampling --------------------------------------------------------------------------------------------------
     def _sample(self, t_sim: float) -> None:
-        due = [name for name, nxt in self._next.items() if t_sim >= nxt]
-        if not due:
-            return
+        """Write the topics that are due: periodic ones at their interval (accumulated, so the mean rate is exact on
+        the update grid), on-change ones when their values (after the timestamp) change, and every second."""
         ts = int(t_sim * 1e6)
         ap = self.ap
         st = ap.state
-        w = self._w
-        for name in due:
-            interval = TOPICS[name][0]
-            values = getattr(self, "_v_" + name)(ts, ap, st)
-            if interval == 0.0:    # on change (and every second)
-                key = tuple(values[2:])
-                if key == self._last_change.get(name) and t_sim < self._next[name]:
+        write = self._w.write
+        for entry in self._sched:          # [next, interval, values function, topic, last values]
+            if entry[1] > 0.0:
+                if t_sim < entry[0]:
                     continue
-                self._last_change[name] = key
-                self._next[name] = t_sim + _ON_CHANGE_KEEPALIVE_S
-            else:
-                nxt = self._next[name] + interval
-                self._next[name] = nxt if nxt > t_sim else t_sim + interval
-            w.write(self._topics[name], values)
-        for name in TOPICS:      # on-change topics are checked at every update
-            if TOPICS[name][0] == 0.0 and name not in due:
-                values = getattr(self, "_v_" + name)(ts, ap, st)
-                key = tuple(values[2:])
-                if key != self._last_change.get(name):
-                    self._last_change[name] = key
-                    self._next[name] = t_sim + _ON_CHANGE_KEEPALIVE_S
-                    w.write(self._topics[name], values)
+                nxt = entry[0] + entry[1]
+                entry[0] = nxt if nxt > t_sim else t_sim + entry[1]
+                write(entry[3], entry[2](ts, ap, st))
+                continue
+            values = entry[2](ts, ap, st)
+            key = values[1:]
+            if key != entry[4] or t_sim >= entry[0]:
+                entry[4] = key
+                entry[0] = t_sim + _ON_CHANGE_KEEPALIVE_S
+                write(entry[3], values)
 
     def _v_vehicle_attitude(self, ts, ap, st):
         return [ts, ts, *st.q_nb]
@@ -318,17 +312,18 @@ class FlightLogger:
         return [ts, utc, lat, lon, alt, 0.7, 1.0, *v, math.hypot(v[0], v[1]), fix, 0 if ap.gps_failed else 12]
 
     def _v_actuator_motors(self, ts, ap, st):
-        f_max = ap.loop.vehicle.f_max
-        u = [min(max(float(f) / f_max, 0.0), 1.0) if ap.armed else 0.0 for f in st.rotor_thrust]
+        if not ap.armed:
+            return [ts, ts, 0, *_ZERO6, *_NAN12[6:]]
+        u = np.clip(st.rotor_thrust * (1.0 / ap.loop.vehicle.f_max), 0.0, 1.0).tolist()
         return [ts, ts, 0, *u, *_NAN12[6:]]
 
     def _v_actuator_outputs(self, ts, ap, st):
         if ap.armed:
-            wmax = ap.loop.vehicle.rotors.omega_max
-            pwm = [1000.0 + 1000.0 * min(max(float(w) / wmax, 0.0), 1.0) for w in st.rotor_speed]
+            pwm = (1000.0 + 1000.0 * np.clip(st.rotor_speed * (1.0 / ap.loop.vehicle.rotors.omega_max), 0.0,
+                                             1.0)).tolist()
         else:
             pwm = [900.0] * 6
-        return [ts, 6, *pwm, *([0.0] * 10)]
+        return [ts, 6, *pwm, *_ZERO6, 0.0, 0.0, 0.0, 0.0]
 
     def _v_vehicle_thrust_setpoint(self, ts, ap, st):
         return [ts, ts, *ap.loop.out[CL.O_WRENCH:CL.O_WRENCH + 3].tolist()]

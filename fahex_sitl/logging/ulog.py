@@ -28,6 +28,8 @@ SYNC_MAGIC = bytes([0x2F, 0x73, 0x13, 0x20, 0x25, 0x0C, 0xBB, 0x12])
 #: ULog field types -> struct codes (little-endian, no padding)
 TYPE_CODES = {"int8_t": "b", "uint8_t": "B", "int16_t": "h", "uint16_t": "H", "int32_t": "i", "uint32_t": "I",
               "int64_t": "q", "uint64_t": "Q", "float": "f", "double": "d", "bool": "?", "char": "c"}
+#: write buffer: one write syscall per 64 KiB (about 5 s of a flight log), not per 8 KiB
+_BUFFER_BYTES = 1 << 16
 #: log levels of ``L`` messages (the syslog levels, as ASCII digits)
 LOG_LEVELS = {"EMERG": 0, "ALERT": 1, "CRIT": 2, "ERR": 3, "WARNING": 4, "NOTICE": 5, "INFO": 6, "DEBUG": 7}
 
@@ -69,7 +71,7 @@ class ULogWriter:
 
     def __init__(self, path: str | Path, start_us: int):
         self.path = Path(path)
-        self._f: BinaryIO = open(self.path, "wb")
+        self._f: BinaryIO = open(self.path, "wb", buffering=_BUFFER_BYTES)
         self._f.write(ULOG_MAGIC + bytes([1]) + struct.pack("<Q", int(start_us)))
         # flag bits: no compat/incompat flags, no appended data
         self._msg(b"B", bytes(8) + bytes(8) + struct.pack("<3Q", 0, 0, 0))
