@@ -1,6 +1,6 @@
-"""A PX4 ULog writer (the file format of PX4's logger, docs/mavlink.md "Flight logs").
+"""A PX4 ULog writer: the file format of PX4's logger, version 1 (docs/mavlink.md, "Flight logs").
 
-The layout follows the ULog specification (docs.px4.io, "ULog File Format"), version 1:
+The layout:
 
 - a 16-byte header: the magic ``ULog\\x01\\x12\\x35``, the version byte 1 and the start time (µs, uint64);
 - the definitions: the flag bits (``B``, first), the message formats (``F``), information (``I``) and the
