@@ -63,6 +63,7 @@ WAYPOINTS = str(MISSIONS / "paper_5_2_waypoints.yaml")
     (["run", "--signing-key-file", "/nonexistent/key"], ["/nonexistent/key"]),
     (["run", "--home", "1,2"], ["--home"]),
     (["run", "--param", "FOO_BAR=3"], ["FOO_BAR", "unknown parameter"]),
+    (["run", "--log-dir", str(MISSIONS / "square.waypoints")], ["--log-dir", "not a directory"]),
     (["nosuchcommand"], ["invalid choice"]),
     ([], ["required"]),
 ])

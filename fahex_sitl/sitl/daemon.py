@@ -830,6 +830,8 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
             params.append((name.strip(), float(value)))
         except ValueError:
             raise ConfigError("--param", spec, "expected NAME=VALUE with a number") from None
+    if Path(args.log_dir).exists() and not Path(args.log_dir).is_dir():
+        raise ConfigError("--log-dir", str(args.log_dir), "not a directory")
     if args.tlog_per_link and args.tlog is None:
         raise ConfigError("--tlog-per-link", "", "needs --tlog PATH (the per-link files are named after it)")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
