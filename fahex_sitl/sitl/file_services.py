@@ -76,8 +76,6 @@ class FileServices:
             return []
         if msg.get_type() != "FILE_TRANSFER_PROTOCOL":
             return [(link, m) for m in self._log_server(link).handle(msg, now)]
-        if msg.target_network != 0:
-            return []
         peer = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
         self._ftp_peer[link] = peer
         reply = self._ftp_server(link).handle(bytes(bytearray(msg.payload)), now)
