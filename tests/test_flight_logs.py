@@ -64,7 +64,7 @@ def test_ulog_writer_refuses_bad_formats(tmp_path, fields, match):
 
 
 class _Vehicle:
-    """A real closed loop and autopilot with a flight logger, advanced by hand (50 Hz autopilot)."""
+    """A real closed loop and autopilot with a flight logger, advanced by hand (autopilot updates every 20 ms)."""
 
     def __init__(self, log_dir):
         v = default_vehicle()
@@ -326,3 +326,32 @@ def test_a_log_that_cannot_be_written_stops_logging_not_the_vehicle(tmp_path):
     v.fly(0.2)
     assert v.ap.armed and v.log.errors == 1 and not v.log.active and v.log.finished == []
     assert lines and lines[0].startswith("[logger] cannot write the log")
+
+
+def test_the_log_is_complete_before_the_disarm_is_sent(tmp_path):
+    """The daemon hands the logger what it is about to send: the disarm's messages go into the log and the log is
+    closed (its size final) before any client hears of the disarm and asks for the list."""
+    from fahex_sitl.sitl.clock import BootClock
+    from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
+
+    v = _Vehicle(tmp_path)
+    mav = MavlinkVehicle(v.ap, v.params, BootClock(source=lambda: v.wall), sysid=1)
+    v.fly(0.1)
+    outs = mav.handle(_msg(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
+                                                          0)), v.wall, 0)
+    v.log.outputs(outs, v.loop.t)
+    v.fly(0.3)
+    assert v.log.active
+    outs = mav.handle(_msg(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0,
+                                                          0)), v.wall, 0)
+    assert any(m.get_type() == "HEARTBEAT" for _ln, m in outs)     # the disarm's broadcast, about to go out
+    v.log.outputs(outs, v.loop.t)
+    assert not v.log.active
+    [path] = v.log.finished
+    size = path.stat().st_size
+    v.fly(0.2)
+    assert path.stat().st_size == size
+    u = pyulog.ULog(str(path))
+    texts = [m.message for m in u.logged_messages]
+    assert "Armed" in texts and "Disarmed" in texts        # both, though each was said before/after the log's life
+    assert u.get_dataset("vehicle_status").data["arming_state"][-1] == 1      # the last record: disarmed

@@ -116,8 +116,9 @@ def test_logs_and_ftp_with_mavsdk(fahex_sitl, tmp_path):
     ulog = pyulog.ULog(str(res["log_files_path"]))
     times = {m.group(2): float(m.group(1)) for m in re.finditer(r"\[\s*([\d.]+) s\] (Armed|Disarmed)", sitl.log)}
     duration = (ulog.last_timestamp - ulog.start_timestamp) * 1e-6
-    # the console's time is that of the message's dispatch: within two 50 Hz autopilot updates of the log's ends
-    assert duration == pytest.approx(times["Disarmed"] - times["Armed"], abs=0.05)
+    # the log starts at the first autopilot update after the arming command (the console's time is that of the
+    # command) and ends at the update that disarmed: within one 25 Hz update (40 ms), plus one margin of 40 ms
+    assert duration == pytest.approx(times["Disarmed"] - times["Armed"], abs=0.08)
     topics = {d.name for d in ulog.data_list}
     assert {"vehicle_local_position", "vehicle_attitude", "vehicle_local_position_setpoint", "actuator_motors",
             "vehicle_status", "battery_status", "rotor_status", "payload_status"} <= topics

@@ -3,7 +3,7 @@
 
 Files go to ``LOG_DIR/YYYY-MM-DD/HH_MM_SS.ulg`` (UTC time of arming), PX4's layout. The topics carry PX4's names
 and field names where PX4 has the topic, logged at the intervals of PX4's default logger profile (bounded by the
-autopilot's update rate, 50 Hz of simulated time):
+autopilot's update rate, ``AUTOPILOT_HZ`` of the daemon, 25 Hz of simulated time):
 
 =====================================  =========  =========================================================
 topic                                  interval   what
@@ -232,7 +232,8 @@ class FlightLogger:
         self._w, self._closing = None, False
 
     def outputs(self, outs, t_sim: float) -> None:
-        """What the vehicle sends, ``(link, message)``: every broadcast STATUSTEXT goes into the log."""
+        """What the vehicle is about to send, ``(link, message)``: every broadcast STATUSTEXT goes into the log; once
+        disarmed, the log ends here, before any client can hear of the disarm (and list the log)."""
         for link, msg in outs:
             if link is None and msg.get_type() == "STATUSTEXT":
                 text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else str(msg.text)
@@ -240,6 +241,20 @@ class FlightLogger:
                     self._pending = self._pending[-7:] + [(int(msg.severity), text.rstrip("\0"), t_sim)]
                 else:
                     self.statustext(int(msg.severity), text.rstrip("\0"), t_sim)
+        if self._w is not None and not self.ap.armed:
+            try:
+                self._sample(t_sim)      # the on-change topics record the disarm
+            except OSError:
+                self.errors += 1
+            self.close()
+
+    def flush(self) -> None:
+        """Put what is buffered into the file (before the log is listed or read while it is being written)."""
+        if self._w is not None:
+            try:
+                self._w.flush()
+            except OSError:
+                self.errors += 1
 
     def statustext(self, severity: int, text: str, t_sim: float) -> None:
         """A broadcast STATUSTEXT, logged as PX4 logs its console messages."""

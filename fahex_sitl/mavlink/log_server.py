@@ -61,13 +61,15 @@ class LogServer:
     ----------
     log_dir : the log directory.
     active : returns the path of the log being written (never erased), or None.
+    sync : called before a listing or a data request (the logger flushes the log it is writing).
     rate_bytes_s : streaming rate.
     """
 
     def __init__(self, log_dir: str | Path, active: Callable[[], Path | None] = lambda: None,
-                 rate_bytes_s: float = RATE_BYTES_S):
+                 sync: Callable[[], None] = lambda: None, rate_bytes_s: float = RATE_BYTES_S):
         self.log_dir = Path(log_dir)
         self.active = active
+        self.sync = sync
         self.rate = float(rate_bytes_s)
         self._logs: list[Path] | None = None
         self._list_next = self._list_last = -1     # entries still to send
@@ -99,6 +101,8 @@ class LogServer:
     def _handle(self, msg: Any) -> None:
         kind = msg.get_type()
         self._peer = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
+        if kind in ("LOG_REQUEST_LIST", "LOG_REQUEST_DATA"):
+            self.sync()
         if kind == "LOG_REQUEST_LIST":
             self._stop_data()
             self._logs = list_logs(self.log_dir)

@@ -714,7 +714,7 @@ def _file_services(daemon: "SitlDaemon", cfg: DaemonConfig):
 
     files = {"parameters.params": lambda: params_file(daemon.params, cfg.sysid), "mission.plan": plan}
     return logger, FileServices(cfg.log_dir, cfg.sysid, files=files,
-                                active_log=lambda: logger.path if logger.active else None)
+                                active_log=lambda: logger.path if logger.active else None, sync_log=logger.flush)
 
 
 # ---- command line ------------------------------------------------------------------------------------------------

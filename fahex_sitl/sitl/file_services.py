@@ -43,22 +43,24 @@ class FileServices:
     sysid, compid : our address (requests for another are ignored).
     files : the generated files of the FTP root (name -> bytes function).
     active_log : the log being written (never erased), or None.
+    sync_log : flushes the log being written (called before it is listed or read).
     """
 
     def __init__(self, log_dir: str | Path, sysid: int, compid: int = 1,
                  files: dict[str, Callable[[], bytes]] | None = None,
-                 active_log: Callable[[], Path | None] = lambda: None):
+                 active_log: Callable[[], Path | None] = lambda: None, sync_log: Callable[[], None] = lambda: None):
         self.log_dir = Path(log_dir)
         self.sysid, self.compid = int(sysid), int(compid)
         self.files = dict(files or {})
         self.active_log = active_log
+        self.sync_log = sync_log
         self._logs: dict[int, LogServer] = {}
         self._ftp: dict[int, FtpServer] = {}
         self._ftp_peer: dict[int, tuple[int, int]] = {}
 
     def _log_server(self, link: int) -> LogServer:
         if link not in self._logs:
-            self._logs[link] = LogServer(self.log_dir, self.active_log)
+            self._logs[link] = LogServer(self.log_dir, self.active_log, self.sync_log)
         return self._logs[link]
 
     def _ftp_server(self, link: int) -> FtpServer:
@@ -78,6 +80,7 @@ class FileServices:
             return [(link, m) for m in self._log_server(link).handle(msg, now)]
         peer = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
         self._ftp_peer[link] = peer
+        self.sync_log()     # a log being written is read as it is now
         reply = self._ftp_server(link).handle(bytes(bytearray(msg.payload)), now)
         return [] if reply is None else [(link, ftp_message(reply, peer))]
 
