@@ -74,6 +74,21 @@ def test_list_directories(tree):
     assert (r["seq"], r["req"], r["opcode"]) == (42, OP["ListDirectory"], OP["ACK"])
 
 
+def test_list_directories_with_time(tree):
+    srv, log, *_ = tree
+    day = log / "2026-01-03"
+    os.utime(day / "11_00_00.ulg", (1_700_000_000, 1_700_000_123))
+    os.utime(log / "2026-01-02", (1_700_000_000, 1_700_000_456))
+    r = parse(srv.handle(req("ListDirectoryWithTime", b"/log/2026-01-03"), 0.0))
+    assert (r["opcode"], r["req"]) == (OP["ACK"], OP["ListDirectoryWithTime"])
+    assert [e for e in r["data"].split(b"\0") if e] == [b"F11_00_00.ulg\t5\t1700000123", b"S", b"S"]
+    r = parse(srv.handle(req("ListDirectoryWithTime", b"/log"), 0.0))
+    assert b"D2026-01-02\t0\t1700000456" in r["data"].split(b"\0")   # directories: size 0 and their time (PX4)
+    root = [e for e in parse(srv.handle(req("ListDirectoryWithTime", b"/"), 0.0))["data"].split(b"\0") if e]
+    assert root[1] == b"Fparameters.params\t20\t0"              # a generated file has no time of its own: 0
+    assert nak_code(srv.handle(req("ListDirectoryWithTime", b"/log", offset=9), 0.0)) == ERR["EOF"]
+
+
 def test_read_a_file_in_pieces_and_in_bursts(tree):
     srv, log, blob, _ = tree
     r = parse(srv.handle(req("OpenFileRO", b"/log/2026-01-02/10_00_00.ulg"), 0.0))

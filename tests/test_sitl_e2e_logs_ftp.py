@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import re
+import time
 
 import pytest
 
@@ -73,6 +74,7 @@ async def _fly_and_fetch(url: str, out_dir) -> dict:
         res["days"] = [e.name for e in days]
         files = (await ftp.list_directory(f"/log/{days[0].name}")).entries
         res["files"] = [(e.name, e.size_bytes) for e in files]
+        res["mtime"] = files[0].modification_time_s
         remote = f"/log/{days[0].name}/{files[0].name}"
         for burst in (True, False):
             d = out_dir / ("burst" if burst else "plain")
@@ -108,6 +110,7 @@ def test_logs_and_ftp_with_mavsdk(fahex_sitl, tmp_path):
     assert res["identical"] is True
     assert ("log", 2) in res["root"] and ("parameters.params", 1) in res["root"]
     assert len(res["days"]) == 1 and res["files"] == [(res["files"][0][0], size)]
+    assert abs(res["mtime"] - time.time()) < 300          # ListDirectoryWithTime: written during this test
     assert re.search(r"^1\t1\tMIS_TAKEOFF_ALT\t2\.5", res["params_file"], re.M)
     assert res["/log/../../etc"] == "FILE_PROTECTED" and res["/etc"] == "FILE_DOES_NOT_EXIST"
     assert list(sitl.log_dir.rglob("*.ulg")) == []          # erased

@@ -6,8 +6,9 @@ Served tree (the root ``/``; PX4's ``/fs/microsd`` prefix is accepted as the sam
     /parameters.params               the parameters now, in QGroundControl's parameter-file format
     /mission.plan                    the mission now, as a QGroundControl plan
 
-Opcodes: ListDirectory, OpenFileRO, ReadFile, BurstReadFile, CalcFileCRC32, TerminateSession, ResetSessions (and
-None). Everything that writes (CreateFile, WriteFile, RemoveFile, CreateDirectory, RemoveDirectory, OpenFileWO,
+Opcodes: ListDirectory, ListDirectoryWithTime (as PX4 answers it: ``<type><name>\t<size>\t<mtime>`` for files and
+directories, directories with size 0, the modification time in Unix seconds, 0 when unknown), OpenFileRO, ReadFile,
+BurstReadFile, CalcFileCRC32, TerminateSession, ResetSessions (and None). Everything that writes (CreateFile, WriteFile, RemoveFile, CreateDirectory, RemoveDirectory, OpenFileWO,
 TruncateFile, Rename) is answered NAK ``FileProtected``; an unknown opcode NAK ``UnknownCommand``. The payload
 header is PX4's (``seq_number`` u16, ``session``, ``opcode``, ``size``, ``req_opcode``, ``burst_complete``, pad,
 ``offset`` u32, then 239 data bytes); a reply carries ``seq_number + 1``, ``req_opcode`` = the request's opcode and
@@ -48,6 +49,7 @@ _BURST_BYTES = 12_000
 OP = {"None": 0, "TerminateSession": 1, "ResetSessions": 2, "ListDirectory": 3, "OpenFileRO": 4, "ReadFile": 5,
       "CreateFile": 6, "WriteFile": 7, "RemoveFile": 8, "CreateDirectory": 9, "RemoveDirectory": 10,
       "OpenFileWO": 11, "TruncateFile": 12, "Rename": 13, "CalcFileCRC32": 14, "BurstReadFile": 15,
+      "ListDirectoryWithTime": 16,
       "ACK": 128, "NAK": 129}
 ERR = {"None": 0, "Fail": 1, "FailErrno": 2, "InvalidDataSize": 3, "InvalidSession": 4, "NoSessionsAvailable": 5,
        "EOF": 6, "UnknownCommand": 7, "FileExists": 8, "FileProtected": 9, "FileNotFound": 10}
@@ -160,8 +162,8 @@ class FtpServer:
                   now: float) -> bytes | None:
         if opcode == OP["None"]:
             return b""
-        if opcode == OP["ListDirectory"]:
-            return self._list(self.resolve(data), offset)
+        if opcode in (OP["ListDirectory"], OP["ListDirectoryWithTime"]):
+            return self._list(self.resolve(data), offset, with_time=opcode == OP["ListDirectoryWithTime"])
         if opcode == OP["OpenFileRO"]:
             return self._open(self.resolve(data))
         if opcode == OP["CalcFileCRC32"]:
@@ -192,14 +194,17 @@ class FtpServer:
             self._session.file.close()
         self._session, self._burst = None, None
 
-    def _entries(self, node: Node) -> list[bytes]:
+    def _entries(self, node: Node, with_time: bool = False) -> list[bytes]:
+        def item(kind: str, name: str, size: int = 0, mtime: float = 0.0) -> bytes:
+            if with_time:
+                return f"{kind}{name}\t{size}\t{int(mtime)}".encode()
+            return (f"{kind}{name}\t{size}" if kind == "F" else f"{kind}{name}").encode()
+
         if node.kind == "virtual":
             raise FtpError("FileNotFound")      # a file, not a directory
         if node.kind == "root":
-            out = [b"D" + name.encode() for name in sorted(self.dirs)]
-            for name in sorted(self.files):
-                out.append(b"F" + f"{name}\t{len(self.files[name]())}".encode())
-            return out
+            out = [item("D", name, 0, _mtime(path)) for name, path in sorted(self.dirs.items())]
+            return out + [item("F", name, len(self.files[name]())) for name in sorted(self.files)]
         if not node.path.is_dir():
             raise FtpError("FileNotFound")
         out = []
@@ -208,15 +213,17 @@ class FtpServer:
             if entry.is_symlink():
                 out.append(b"S")
             elif entry.is_dir(follow_symlinks=False):
-                out.append(b"S" if name.startswith(".") else b"D" + name.encode())
+                st = entry.stat(follow_symlinks=False)
+                out.append(b"S" if name.startswith(".") else item("D", name, 0, st.st_mtime))
             elif entry.is_file(follow_symlinks=False):
-                out.append(b"F" + f"{name}\t{entry.stat(follow_symlinks=False).st_size}".encode())
+                st = entry.stat(follow_symlinks=False)
+                out.append(item("F", name, st.st_size, st.st_mtime))
             else:
                 out.append(b"S")
         return out
 
-    def _list(self, node: Node, offset: int) -> bytes:
-        entries = self._entries(node)
+    def _list(self, node: Node, offset: int, with_time: bool = False) -> bytes:
+        entries = self._entries(node, with_time)
         if offset > 0 and offset >= len(entries) or (offset == 0 and not entries):
             raise FtpError("EOF")
         out = b""
@@ -296,6 +303,13 @@ class FtpServer:
             if last:
                 self._burst = None
         return out
+
+
+def _mtime(path: Path) -> float:
+    try:
+        return os.stat(path).st_mtime
+    except OSError:
+        return 0.0
 
 
 def _pack(seq: int, session: int, opcode: int, req_opcode: int, offset: int, data: bytes,
