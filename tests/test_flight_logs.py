@@ -228,7 +228,8 @@ def test_log_protocol_lists_downloads_and_erases(flown, tmp_path):
 
 def test_the_vehicle_serves_logs_and_ftp_on_the_link_asked(flown):
     """MavlinkVehicle with the daemon's file services: LOG_* and FTP answered on the link they came on, the FTP root
-    with the parameter file and the mission as a plan (read back by the mission-file parser), FTP in AUTOPILOT_VERSION."""
+    with the parameter file and the mission as a plan (read back by the mission-file parser), FTP in
+    AUTOPILOT_VERSION."""
     from types import SimpleNamespace
 
     from fahex_sitl.mavlink.ftp_server import OP

@@ -8,8 +8,9 @@ Served tree (the root ``/``; PX4's ``/fs/microsd`` prefix is accepted as the sam
 
 Opcodes: ListDirectory, ListDirectoryWithTime (as PX4 answers it: ``<type><name>\t<size>\t<mtime>`` for files and
 directories, directories with size 0, the modification time in Unix seconds, 0 when unknown), OpenFileRO, ReadFile,
-BurstReadFile, CalcFileCRC32, TerminateSession, ResetSessions (and None). Everything that writes (CreateFile, WriteFile, RemoveFile, CreateDirectory, RemoveDirectory, OpenFileWO,
-TruncateFile, Rename) is answered NAK ``FileProtected``; an unknown opcode NAK ``UnknownCommand``. The payload
+BurstReadFile, CalcFileCRC32, TerminateSession, ResetSessions (and None). Everything that writes (CreateFile,
+WriteFile, RemoveFile, CreateDirectory, RemoveDirectory, OpenFileWO, TruncateFile, Rename) is answered NAK
+``FileProtected``; an unknown opcode NAK ``UnknownCommand``. The payload
 header is PX4's (``seq_number`` u16, ``session``, ``opcode``, ``size``, ``req_opcode``, ``burst_complete``, pad,
 ``offset`` u32, then 239 data bytes); a reply carries ``seq_number + 1``, ``req_opcode`` = the request's opcode and
 ACK (128) or NAK (129) with the error code in ``data[0]``. As in PX4 there is one session (id 0): an open while it
