@@ -88,10 +88,11 @@ def test_tlog_per_link_has_every_packet_of_its_link_once(fahex_sitl):
         assert texts.count("Armed") == 1 and texts.count("Disarmed") == 1   # broadcasts: on both links
 
 
-def test_quiet_silences_the_console():
+def test_quiet_silences_the_console(tmp_path):
     port = free_udp_port()
     p = subprocess.Popen([*sitl_command(), "run", "--quiet", "--no-gcs", "--no-api", "--listen", f"127.0.0.1:{port}",
-                          "--speedup", "10"], stderr=subprocess.PIPE, text=True)
+                          "--speedup", "10"], stderr=subprocess.PIPE, text=True,
+                         cwd=tmp_path)      # its flight log goes to ./log: the test's directory, not the checkout
     try:
         conn = connect(f"udpout:127.0.0.1:{port}")
         wait_heartbeat(conn, timeout=120)
