@@ -67,6 +67,7 @@ from typing import Any
 
 from ..config import ConfigError
 from ..control.layout import O_REF_POS
+from .addresses import parse_hostport
 from .clock import BootClock, Pacer, chunk_ticks
 from .geo import DEFAULT_HOME, GeoPoint, LocalFrame, parse_home
 
@@ -124,20 +125,6 @@ def _packet_key(buf: bytes) -> bytes:
     return bytes(buf[:2]) + bytes(buf[3:6 + buf[1]])     # MAVLink 1: magic len SEQ sys comp msgid payload
 
 
-def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
-    """``HOST:PORT`` or ``PORT`` → (host, port)."""
-    s = str(text).strip()
-    host, _, port = s.rpartition(":")
-    host = host or default_host
-    try:
-        p = int(port)
-    except ValueError:
-        raise ValueError(f"expected HOST:PORT or PORT, got {text!r}") from None
-    if not 0 <= p <= 65535:
-        raise ValueError(f"port {p} out of range")
-    return host, p
-
-
 @dataclass(frozen=True)
 class LinkConfig:
     """A UDP link: local address to bind, and the fixed remote it sends to (None: only peers that talk)."""
@@ -168,6 +155,7 @@ class DaemonConfig:
     quiet: bool = False
     rerun: str | None = None
     signing: bytes | None = None
+    payload: bool = False
     log_dir: Path = Path("log")
 
     @property
@@ -199,8 +187,10 @@ class TlogWriter:
 
 
 def signing_timestamp() -> int:
-    """MAVLink signing time: 10 µs units since 2015-01-01 00:00 UTC."""
-    return int((time.time() - 1420070400.0) * 1e5)
+    """MAVLink signing time now: 10 µs units since 2015-01-01 00:00 UTC (:mod:`fahex_sitl.mavlink.signing`)."""
+    from ..mavlink.signing import signing_timestamp as at
+
+    return at()
 
 
 def signing_key(text: str) -> bytes:
@@ -217,8 +207,9 @@ def signing_key(text: str) -> bytes:
 class UdpLink:
     """One UDP socket serving one link: receive from anyone, send to the fixed remote and the recent peers."""
 
-    def __init__(self, index: int, cfg: LinkConfig, sysid: int, compid: int = 1):
+    def __init__(self, index: int, cfg: LinkConfig, sysid: int, compid: int = 1, unix_time=None):
         self.index = index
+        self.unix_time = unix_time or (lambda: time.time())   # the signing clock (Unix s; read at every packet)
         self.cfg = cfg
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
@@ -242,6 +233,7 @@ class UdpLink:
 
         self._header_len = mavlink.HEADER_LEN_V1 + 2
         self.tx = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._tx_comp: dict[int, Any] = {}   # packers of our other components (the winch), same signing state
         self.rx = mavlink.MAVLink(None)
         self.rx.robust_parsing = True
         self.counters: Counter = Counter()
@@ -252,7 +244,9 @@ class UdpLink:
     def set_signing(self, key: bytes, timestamp: int | None = None) -> None:
         """MAVLink 2 signing (devguide message_signing.md): sign everything sent, accept only correctly signed
         packets with increasing timestamps (pymavlink's checks: a new stream at most one minute old)."""
-        ts = signing_timestamp() if timestamp is None else int(timestamp)
+        from ..mavlink.signing import SignatureVerifier, signing_timestamp as at
+
+        ts = at(self.unix_time()) if timestamp is None else int(timestamp)
         self.tx.signing.secret_key = key
         self.tx.signing.sign_outgoing = True
         self.tx.signing.link_id = self.index & 0xFF
@@ -260,6 +254,7 @@ class UdpLink:
         self.rx.signing.secret_key = key
         self.rx.signing.timestamp = max(ts, self.rx.signing.timestamp)
         self.rx.signing.allow_unsigned_callback = lambda _mav, _msgid: False
+        self.rx.check_signature = SignatureVerifier(self.rx.signing, self.unix_time)   # signature before state
 
     def signing_counters(self) -> dict:
         sg = self.rx.signing
@@ -280,12 +275,17 @@ class UdpLink:
             except OSError:
                 self.counters["recv_errors"] += 1
                 break
-            if addr != self.remote:
-                self.peers[addr] = now
-                if len(self.peers) > MAX_PEERS:
-                    del self.peers[min(self.peers, key=self.peers.get)]
+            if self.rx.signing.secret_key is None:    # signed link: only once a packet passed (note_peer)
+                self.note_peer(addr, now)
             out.append((addr, data))
         return out
+
+    def note_peer(self, addr: tuple[str, int], now: float) -> None:
+        """``addr`` talked to us: it gets what this link sends (the last :data:`MAX_PEERS`)."""
+        if addr != self.remote:
+            self.peers[addr] = now
+            if len(self.peers) > MAX_PEERS:
+                del self.peers[min(self.peers, key=self.peers.get)]
 
     def parse(self, data: bytes) -> list[Any]:
         """MAVLink messages in one datagram (bad data and unknown ids are returned as such, to be counted)."""
@@ -311,9 +311,27 @@ class UdpLink:
         return out
 
     def pack(self, msg: Any) -> bytes:
-        buf = msg.pack(self.tx)
-        self.tx.seq = (self.tx.seq + 1) % 256
+        """Pack ``msg`` from our autopilot component, or from the component named by its ``src_component``
+        attribute (the winch: its own sequence numbers, the link's signing state)."""
+        comp = getattr(msg, "src_component", None)
+        tx = self.tx if comp is None else self._component_packer(int(comp))
+        if tx.signing.sign_outgoing:        # the timestamp follows the clock (fahex_sitl.mavlink.signing)
+            from ..mavlink.signing import stamp_outgoing
+
+            tx.signing.timestamp = max(tx.signing.timestamp, self.rx.signing.timestamp)
+            stamp_outgoing(tx, self.unix_time())
+        buf = msg.pack(tx)
+        tx.seq = (tx.seq + 1) % 256
         return bytes(buf)
+
+    def _component_packer(self, compid: int) -> Any:
+        tx = self._tx_comp.get(compid)
+        if tx is None:
+            from pymavlink.dialects.v20 import common as mavlink
+
+            tx = self._tx_comp[compid] = mavlink.MAVLink(None, srcSystem=self.tx.srcSystem, srcComponent=compid)
+            tx.signing = self.tx.signing
+        return tx
 
     def send(self, buf: bytes, targets: list[tuple[str, int]]) -> None:
         for addr in targets:
@@ -407,14 +425,20 @@ class SitlDaemon:
         if cold:
             _compile_outlook(time.perf_counter() - t0)
             self.log(f"compiled in {time.perf_counter() - t0:.0f} s")
-        self.loop = ClosedLoop(vehicle, controllers, opts, np.random.default_rng(cfg.seed), state=state)
+        self.loop = ClosedLoop(vehicle, controllers, opts, np.random.default_rng(cfg.seed), state=state,
+                               payload=cfg.payload)
         self.frame = LocalFrame(GeoPoint(cfg.home.lat_deg, cfg.home.lon_deg, cfg.home.alt_m))
         self.autopilot = Autopilot(self.loop, self.params, self.frame)
         if cfg.signing is not None:
             for ln in self.links:
                 ln.set_signing(cfg.signing)
+        winch = None
+        if cfg.payload:                 # the Sect. 5.1 payload and its winch (compid 169)
+            from .winch import Winch
+
+            winch = Winch(self.loop, self.clock)
         self.mav = MavlinkVehicle(self.autopilot, self.params, self.clock, sysid=cfg.sysid,
-                                  n_links=len(self.links))
+                                  n_links=len(self.links), winch=winch)
         self.mav.on_dropped = self._console   # events during an injected MAVLink signal loss still reach the console
         self.flight_log, self.mav.file_services = _file_services(self, cfg)
         if plan is not None:
@@ -510,7 +534,7 @@ class SitlDaemon:
     def _poll(self, now: float, links: list | None = None) -> None:
         """Receive and handle what is waiting on ``links`` (default: every link)."""
         for ln in self.links if links is None else links:
-            for _addr, data in ln.receive(now):
+            for addr, data in ln.receive(now):
                 self.counters["rx_datagrams"] += 1
                 for msg in ln.parse(data):
                     kind = msg.get_type()
@@ -518,6 +542,7 @@ class SitlDaemon:
                         self.counters["rx_bad"] += 1
                         self.mav.counters["rx_bad"] += 1
                         continue
+                    ln.note_peer(addr, now)
                     if kind.startswith("UNKNOWN_"):
                         self.counters["rx_unknown"] += 1
                         continue
@@ -784,6 +809,9 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
                         "setup'); unsigned, wrongly signed and replayed packets are then rejected and counted")
     p.add_argument("--signing-key-file", type=Path, default=None, metavar="FILE",
                    help="the same, read from a file (keeps the key off the command line)")
+    p.add_argument("--payload", action="store_true",
+                   help="fly the cable-suspended payload (paper Sect. 5.1) on its winch, MAVLink component 169 "
+                        "(MAV_CMD_DO_WINCH, WINCH_STATUS)")
     p.add_argument("--rerun", type=str, default=None, metavar="SINK",
                    help="live rerun view: 'spawn' (start a viewer), a rerun+http:// address, or FILE.rrd")
     p.set_defaults(func=cmd_run)
@@ -844,7 +872,8 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
                         duration_s=args.duration, sim_duration_s=args.sim_duration, params=tuple(params),
                         seed=int(args.seed),
                         stats_json=args.stats_json, quiet=bool(args.quiet), rerun=args.rerun,
-                        signing=_signing_from_args(args), log_dir=Path(args.log_dir))
+                        signing=_signing_from_args(args), payload=bool(getattr(args, "payload", False)),
+                        log_dir=Path(args.log_dir))
 
 
 def cmd_run(args: argparse.Namespace) -> int:
