@@ -1,6 +1,6 @@
-"""End to end with MAVSDK-Python 4.x on one vehicle of the ``fahex_sitl`` fixture: fly (arm, takeoff, land,
-auto-disarm), then the ``log_files`` plugin lists and downloads the flight's ULog (read by pyulog: the flight's
-duration and topics), the ``ftp`` plugin lists the log directory and downloads the same file (burst and plain
+"""End to end with MAVSDK-Python 4.x on one vehicle of the ``fahex_sitl`` fixture, with the cable payload: fly (arm,
+takeoff, land, auto-disarm), then the ``log_files`` plugin lists and downloads the flight's ULog (read by pyulog: the
+flight's duration, topics and the payload), the ``ftp`` plugin lists the log directory and downloads the same file (burst and plain
 reads, CRC32 compare) and the parameter file, a path out of the served root is refused, and ``erase_all_log_files``
 empties the log directory."""
 
@@ -98,7 +98,7 @@ async def _fly_and_fetch(url: str, out_dir) -> dict:
 
 
 def test_logs_and_ftp_with_mavsdk(fahex_sitl, tmp_path):
-    sitl = fahex_sitl(speedup=10)
+    sitl = fahex_sitl(speedup=10, extra_args=("--payload",))       # with the paper's cable payload on its winch
     res = asyncio.run(asyncio.wait_for(_fly_and_fetch(sitl.mavsdk_url, tmp_path), 240.0))
     assert sitl.stop() == 0
     [(log_id, size, date)] = res["entries"]
@@ -127,6 +127,9 @@ def test_logs_and_ftp_with_mavsdk(fahex_sitl, tmp_path):
             "vehicle_status", "battery_status", "rotor_status", "payload_status"} <= topics
     z = ulog.get_dataset("vehicle_local_position").data["z"]
     assert -z.min() > 2.0
+    pay = ulog.get_dataset("payload_status").data
+    assert pay["attached"].min() == 1 and pay["cable_length_m"].min() > 0.0
+    assert pay["tension_n"].max() > 0.0       # the cable pulled while the payload hung
     texts = [m.message for m in ulog.logged_messages]
     assert any(t.startswith("Armed") for t in texts) and any("Disarmed" in t for t in texts)
     assert sitl.stats.get("handler_errors", 0) == 0 and sitl.stats.get("loop_errors", 0) == 0
