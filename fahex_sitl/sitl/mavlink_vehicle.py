@@ -15,7 +15,8 @@ Commands (COMMAND_LONG and COMMAND_INT, MAVLINK.md §4)
     Each gets exactly one COMMAND_ACK addressed to the sender, at once. Implemented: COMPONENT_ARM_DISARM (force
     21196, QGC 2989), NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE (PX4 layout:
     p2 main, p3 sub), DO_REPOSITION, DO_CHANGE_SPEED, DO_SET_HOME, DO_SET_MISSION_CURRENT, SET_MESSAGE_INTERVAL,
-    GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION; anything else is
+    GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, DO_ORBIT
+    (:mod:`fahex_sitl.sitl.flight_mode_link`, with MANUAL_CONTROL and FOLLOW_TARGET); anything else is
     answered UNSUPPORTED at once. A refusal also sends a STATUSTEXT with the reason. Retries are idempotent: a
     COMMAND_LONG with ``confirmation > 0`` identical (sender, command, params) to one handled in the last
     :data:`DUPLICATE_WINDOW_S` seconds, or an identical COMMAND_INT within 1 s, is answered with the first ACK and not
@@ -60,6 +61,8 @@ from ..control import layout as CL
 from ..mavlink.mission_server import MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED, MissionServer, statustext_msg
 from ..mavlink.param_server import ParamServer, ParamStore
 from ..mission.items import INT32_MAX, Mission
+from . import flight_mode_link
+from .attitude_offboard import thrust_body_of
 from .clock import BootClock
 from .file_services import MESSAGES as FILE_MESSAGES
 from .telemetry_streams import ON_REQUEST_RATES_HZ, StreamEncoder
@@ -348,6 +351,7 @@ class MavlinkVehicle:
                      "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_CLEAR_ALL",
                      "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST", "MISSION_REQUEST_PARTIAL_LIST"):
             self._handlers[name] = self._on_mission
+        flight_mode_link.install(self)   # MANUAL_CONTROL, FOLLOW_TARGET, DO_ORBIT
 
     # ---- setup ---------------------------------------------------------------------------------------------------
     def add_link(self) -> int:
@@ -401,6 +405,7 @@ class MavlinkVehicle:
         for m in self.mission_server.tick(now):
             out.append(Out(self._route(m), m))
         out += self._sync_mission(now)
+        out += [Out(None, m) for m in flight_mode_link.extra_telemetry(self, now)]
         for i, ln in enumerate(self.links):
             for m in ln.params.tick(now):
                 out.append(Out(i, m))
@@ -544,7 +549,8 @@ class MavlinkVehicle:
     def _on_attitude_target(self, msg: Any, now: float, link: int) -> list[Out]:
         if not self._for_us(msg):
             return []
-        if not self.ap.attitude_target(now, msg.type_mask, msg.q, msg.body_yaw_rate):
+        if not self.ap.attitude_target(now, msg.type_mask, msg.q, msg.body_yaw_rate, msg.thrust,
+                                       (msg.body_roll_rate, msg.body_pitch_rate), thrust_body_of(msg)):
             self.counters["setpoint_bad"] += 1
         return []
 
