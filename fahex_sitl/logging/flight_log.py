@@ -39,8 +39,6 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-import numpy as np
-
 from ..control import layout as CL
 from ..model import layout as L
 from ..model.dynamics import winch
@@ -295,11 +293,11 @@ class FlightLogger:
         return [ts, ts, *st.omega_b.tolist()]
 
     def _v_vehicle_attitude_setpoint(self, ts, ap, st):
-        out = ap.loop.out
-        q = euler_to_quat(float(out[CL.O_ATT_REF]), float(out[CL.O_ATT_REF + 1]), float(out[CL.O_REF_YAW]))
-        f_total = 6.0 * ap.loop.vehicle.f_max
-        thrust = [float(v) / f_total for v in out[CL.O_WRENCH:CL.O_WRENCH + 3]]
-        return [ts, *[float(v) for v in q], *thrust, 0.0]
+        out = ap.loop.out.tolist()
+        q = euler_to_quat(out[CL.O_ATT_REF], out[CL.O_ATT_REF + 1], out[CL.O_REF_YAW])
+        k = 1.0 / (6.0 * ap.loop.vehicle.f_max)
+        fx, fy, fz = out[CL.O_WRENCH:CL.O_WRENCH + 3]
+        return [ts, *q, fx * k, fy * k, fz * k, 0.0]
 
     def _v_vehicle_local_position(self, ts, ap, st):
         o = ap.frame.origin
@@ -308,12 +306,12 @@ class FlightLogger:
         return [ts, ts, *p, *v, st.yaw, o.lat_deg, o.lon_deg, o.alt_m, ok, True, ok, True, True, True]
 
     def _v_vehicle_local_position_setpoint(self, ts, ap, st):
-        out, cst = ap.loop.out, ap.loop.cst
-        r = out[CL.O_REF_POS:CL.O_REF_POS + 3].tolist()
-        v = cst[CL.S_REF_VEL:CL.S_REF_VEL + 3].tolist()
-        f_total = 6.0 * ap.loop.vehicle.f_max
-        thrust = [float(x) / f_total for x in out[CL.O_WRENCH:CL.O_WRENCH + 3]]
-        return [ts, *r, float(out[CL.O_REF_YAW]), math.nan, *v, math.nan, math.nan, math.nan, *thrust]
+        out = ap.loop.out.tolist()
+        v = ap.loop.cst[CL.S_REF_VEL:CL.S_REF_VEL + 3].tolist()
+        k = 1.0 / (6.0 * ap.loop.vehicle.f_max)
+        fx, fy, fz = out[CL.O_WRENCH:CL.O_WRENCH + 3]
+        return [ts, *out[CL.O_REF_POS:CL.O_REF_POS + 3], out[CL.O_REF_YAW], math.nan, *v, math.nan, math.nan,
+                math.nan, fx * k, fy * k, fz * k]
 
     def _v_vehicle_global_position(self, ts, ap, st):
         lat, lon, alt = ap.frame.to_geo(st.pos_ned)
@@ -329,13 +327,14 @@ class FlightLogger:
     def _v_actuator_motors(self, ts, ap, st):
         if not ap.armed:
             return [ts, ts, 0, *_ZERO6, *_NAN12[6:]]
-        u = np.clip(st.rotor_thrust * (1.0 / ap.loop.vehicle.f_max), 0.0, 1.0).tolist()
+        k = 1.0 / ap.loop.vehicle.f_max
+        u = [min(max(f * k, 0.0), 1.0) for f in st.rotor_thrust.tolist()]
         return [ts, ts, 0, *u, *_NAN12[6:]]
 
     def _v_actuator_outputs(self, ts, ap, st):
         if ap.armed:
-            pwm = (1000.0 + 1000.0 * np.clip(st.rotor_speed * (1.0 / ap.loop.vehicle.rotors.omega_max), 0.0,
-                                             1.0)).tolist()
+            k = 1000.0 / ap.loop.vehicle.rotors.omega_max
+            pwm = [1000.0 + min(max(w * k, 0.0), 1000.0) for w in st.rotor_speed.tolist()]
         else:
             pwm = [900.0] * 6
         return [ts, 6, *pwm, *_ZERO6, 0.0, 0.0, 0.0, 0.0]
