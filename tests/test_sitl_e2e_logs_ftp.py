@@ -32,6 +32,7 @@ async def _fly_and_fetch(url: str, out_dir) -> dict:
     from mavsdk.asyncio.plugins.log_files import LogFilesAsync
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
     from mavsdk.plugins.ftp import FtpError
+    from mavsdk.plugins.log_files import LogFilesError
 
     res: dict = {}
     cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
@@ -94,6 +95,10 @@ async def _fly_and_fetch(url: str, out_dir) -> dict:
                 res[bad] = err.result.name
         await logs.erase_all_log_files()
         await asyncio.sleep(0.5)
+        try:
+            res["after_erase"] = len(await logs.get_entries())
+        except LogFilesError as err:
+            res["after_erase"] = err.result.name
     return res
 
 
@@ -114,6 +119,7 @@ def test_logs_and_ftp_with_mavsdk(fahex_sitl, tmp_path):
     assert re.search(r"^1\t1\tMIS_TAKEOFF_ALT\t2\.5", res["params_file"], re.M)
     assert res["/log/../../etc"] == "FILE_PROTECTED" and res["/etc"] == "FILE_DOES_NOT_EXIST"
     assert list(sitl.log_dir.rglob("*.ulg")) == []          # erased
+    assert res["after_erase"] == "NO_LOGFILES"              # the one "num_logs 0" entry
 
     # the log: the armed period, as the daemon's console reports it in simulated time
     ulog = pyulog.ULog(str(res["log_files_path"]))
