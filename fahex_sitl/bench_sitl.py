@@ -1,4 +1,4 @@
-"""SITL figures for ``fahex-sitl bench`` (issue 5, issue 15): each starts ``fahex-sitl run`` as a subprocess and
+"""SITL figures for ``fahex-sitl bench``: each starts ``fahex-sitl run`` as a subprocess and
 measures it from a client over loopback UDP, as a ground station would see it. Every figure is the median of
 :data:`~fahex_sitl.bench.RUNS` runs with ``_min`` and ``_max`` beside it.
 

@@ -1,4 +1,4 @@
-"""``fahex-sitl run``: the SITL daemon — the only module that owns sockets (STYLE.md habit 7).
+"""``fahex-sitl run``: the SITL daemon — the only module that owns sockets.
 
 One process = one vehicle: the closed loop (physics 1 kHz, cascade 500 Hz), the :class:`~.vehicle_logic.Autopilot`
 and the :class:`~.mavlink_vehicle.MavlinkVehicle` protocol state machine, served on UDP links.
@@ -349,7 +349,7 @@ class UdpLink:
 
 @dataclass
 class RunSummary:
-    """How a run ended (STYLE.md habit 10) and what it did."""
+    """How a run ended and what it did."""
 
     reason: str
     sim_time_s: float

@@ -1,8 +1,8 @@
 """The vehicle's MAVLink side as a state machine: messages and the current wall time in, messages to send out.
 
-:class:`MavlinkVehicle` owns no socket (STYLE.md habit 7; :mod:`fahex_sitl.sitl.daemon` owns them). It presents an
-:class:`~fahex_sitl.sitl.vehicle_logic.Autopilot` as a PX4 hexarotor (MAVLINK.md, DESIGN.md §5): sysid N, compid 1,
-``MAV_AUTOPILOT_PX4``, ``MAV_TYPE_HEXAROTOR``, PX4 custom modes, PX4 mission semantics, bytewise parameters.
+:class:`MavlinkVehicle` owns no socket (:mod:`fahex_sitl.sitl.daemon` owns them). It presents an
+:class:`~fahex_sitl.sitl.vehicle_logic.Autopilot` as a PX4 hexarotor (docs/mavlink.md, docs/vehicle.md §5): sysid N,
+compid 1, ``MAV_AUTOPILOT_PX4``, ``MAV_TYPE_HEXAROTOR``, PX4 custom modes, PX4 mission semantics, bytewise parameters.
 
 Links
     A vehicle serves several links (GCS, API, ``--listen``, ``--out``). Each link has its own telemetry schedule
@@ -11,7 +11,7 @@ Links
     None means "every link". A reply goes to the link the request came on; messages the mission server sends on its
     own (retries) go to the link its peer was last heard on; broadcasts (HEARTBEAT, STATUSTEXT, MISSION_CURRENT,
     MISSION_ITEM_REACHED, PARAM_VALUE changes) go everywhere.
-Commands (COMMAND_LONG and COMMAND_INT, MAVLINK.md §4)
+Commands (COMMAND_LONG and COMMAND_INT, docs/mavlink.md)
     Each gets exactly one COMMAND_ACK addressed to the sender, at once. Implemented: COMPONENT_ARM_DISARM (force
     21196, QGC 2989), NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE (PX4 layout:
     p2 main, p3 sub), DO_REPOSITION, DO_CHANGE_SPEED, DO_SET_HOME, DO_SET_MISSION_CURRENT, SET_MESSAGE_INTERVAL,
@@ -21,7 +21,7 @@ Commands (COMMAND_LONG and COMMAND_INT, MAVLINK.md §4)
     COMMAND_LONG with ``confirmation > 0`` identical (sender, command, params) to one handled in the last
     :data:`DUPLICATE_WINDOW_S` seconds, or an identical COMMAND_INT within 1 s, is answered with the first ACK and not
     executed again (request-type commands are always served: the answer may have been lost).
-    NAV_TAKEOFF param7 (MAVLINK.md §4): NaN → MIS_TAKEOFF_ALT; COMMAND_INT with a relative frame → relative;
+    NAV_TAKEOFF param7 (docs/mavlink.md): NaN → MIS_TAKEOFF_ALT; COMMAND_INT with a relative frame → relative;
     a value above home's AMSL altitude → AMSL (PX4/QGC); otherwise relative (MAVProxy ``takeoff 10``), with a
     STATUSTEXT saying so.
 SET_MODE message
@@ -79,7 +79,8 @@ __all__ = ["Out", "MavlinkVehicle", "TelemetryScheduler", "DEFAULT_RATES_HZ", "C
 M = mavlink
 C = mavlink
 
-#: What AUTOPILOT_VERSION advertises (MAVLINK.md §3: MISSION_INT is mandatory for MAVSDK; no FTP: we NAK it).
+#: What AUTOPILOT_VERSION advertises (docs/mavlink.md: MISSION_INT is mandatory for MAVSDK; FTP is the read-only
+#: subset of mavlink/ftp_server.py).
 CAPABILITIES = (C.MAV_PROTOCOL_CAPABILITY_MISSION_INT | C.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | C.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | C.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
                 | C.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
@@ -666,7 +667,7 @@ class MavlinkVehicle:
         return Verdict(C.MAV_RESULT_DENIED, f"Arm/disarm: param1 {p1} must be 0 or 1"), []
 
     def _takeoff_altitude(self, c: _Cmd) -> tuple[float, str]:
-        """Relative takeoff altitude from param7 (MAVLINK.md §4) and a note when it was guessed."""
+        """Relative takeoff altitude from param7 (docs/mavlink.md) and a note when it was guessed."""
         alt = float(c.p[6])
         if math.isnan(alt):
             return float(self.params["MIS_TAKEOFF_ALT"]), ""
@@ -826,7 +827,7 @@ class MavlinkVehicle:
 
     # ---- telemetry -----------------------------------------------------------------------------------------------
     def heartbeat(self, now: float) -> Any:
-        """HEARTBEAT: hexarotor, PX4, custom mode, armed flag, system status (MAVLINK.md §2)."""
+        """HEARTBEAT: hexarotor, PX4, custom mode, armed flag, system status (docs/mavlink.md)."""
         ap = self.ap
         if ap.failsafe:
             status = C.MAV_STATE_CRITICAL

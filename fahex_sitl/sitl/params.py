@@ -1,7 +1,7 @@
 """The SITL's parameter table: PX4 names that clients read or write, the simulation's ``SIM_*`` knobs, and the
 vehicle/controller values (``FAH_*``), declared once with types, ranges and units.
 
-Who reads what (MAVLINK.md §5, §13):
+Who reads what (docs/mavlink.md):
 
 - MAVSDK-PX4 reads/writes ``MIS_TAKEOFF_ALT`` (takeoff altitude) and ``RTL_RETURN_ALT``.
 - QGroundControl's PX4 plugin needs ``SYS_AUTOSTART ≠ 0`` (else a "parameters missing" dialog) and reads about thirty
