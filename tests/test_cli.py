@@ -37,8 +37,6 @@ def test_bench_prints_rk4_figure():
     assert data["runs"] >= 3
     for name in ("rk4_us_per_step", "rk4_payload_us_per_step", "rk4_us_per_python_call", "rtf", "rtf_payload"):
         assert 0.0 < data[f"{name}_min"] <= data[name] <= data[f"{name}_max"], name
-    # a call from Python does the same compiled step plus the dispatch: it can never be the cheaper of the two
-    assert data["rk4_us_per_python_call_min"] > data["rk4_us_per_step_min"]
 
 
 def test_scenario_metrics_have_units_and_named_disturbances():

@@ -191,7 +191,9 @@ def test_pymavlink_streams_winch_component_fence_codes_and_mission_current(vehic
     assert command(conn, C.MAV_CMD_DO_WINCH, 1, 42) == C.MAV_RESULT_UNSUPPORTED           # no such action
     assert command(conn, C.MAV_CMD_DO_WINCH, 1, C.WINCH_RATE_CONTROL, 0, math.nan) == C.MAV_RESULT_DENIED
     assert command(conn, C.MAV_CMD_DO_WINCH, 1, C.WINCH_LOAD_PAYLOAD) == C.MAV_RESULT_ACCEPTED
-    ws = wait_msg(conn, "WINCH_STATUS", lambda m: m.status & 8192 and not m.status & 4, timeout=10)
+    # a status sent before the winch has begun to move may still show 0.1 m: wait for one that has moved and stopped
+    ws = wait_msg(conn, "WINCH_STATUS", lambda m: m.status & 8192 and not m.status & 4 and m.line_length > 0.15,
+                  timeout=10)
     assert abs(ws.line_length - 0.6) < 0.01                  # shortest 0.1 m + 0.5 m to present the hook
     assert command(conn, C.MAV_CMD_DO_WINCH, 1, C.WINCH_LOCK) == C.MAV_RESULT_DENIED   # not retracted
     conn.close()
