@@ -1,7 +1,7 @@
 """``fahex-sitl``: the one command-line entry point.
 
-Subcommands: ``run`` (the SITL), ``design`` (H∞ designs and artifacts), ``scenario`` and ``montecarlo``
-(closed-loop runs), ``openloop`` (Sect. 4.1 linear vs nonlinear step), ``attainable`` (Figs. 7–8), ``bench``.
+Subcommands: ``run`` (the SITL), ``design`` (H∞ designs and artifacts), ``scenario``, ``montecarlo`` and
+``campaign`` (closed-loop runs, on a local pool or a Dask cluster), ``openloop`` (Sect. 4.1 linear vs nonlinear step), ``attainable`` (Figs. 7–8), ``bench``.
 Commands that produce figures also take ``--json`` and then print one JSON object on stdout.
 A user's mistake (a bad option, bad YAML, a missing or unreadable file, a bad mission file) prints one line
 ``error: …`` on stderr and exits with status 2, never a traceback — also when it happens in a worker process.
@@ -331,8 +331,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     """Issue 4: Monte Carlo over m, I and the six motor time constants (uniform within ±spread)."""
     from .scenarios.montecarlo import monte_carlo
 
-    mc = monte_carlo(args.file, draws=args.draws, spread=args.spread, seed=args.seed,
-                     progress=not args.json)
+    mc = monte_carlo(args.file, draws=args.draws, spread=args.spread, seed=args.seed, workers=args.workers,
+                     scheduler=args.scheduler, progress=not args.json)
     figs = []
     if not args.no_plots:
         from .scenarios.montecarlo import plot_monte_carlo
@@ -340,15 +340,34 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         figs = [str(plot_monte_carlo(mc, args.out))]
     data = mc.summary()
     data["figures"] = figs
-    lines = [f"{mc.name}: {data['draws']} draws (±{100 * args.spread:.0f} % on m, I_xx, I_yy, I_zz, 6 motor tau): "
-             f"{data['stable']} stable, {data['passed']} passed, {data['seconds']:.1f} s"]
+    lines = [f"{mc.name}: {data['n_draws']} draws (±{100 * args.spread:.0f} % on m, I_xx, I_yy, I_zz, 6 motor tau): "
+             f"{data['stable']} stable, {data['passed']} passed, {data['seconds']:.1f} s on {data['engine']}"]
     for k, st in data["metrics"].items():
         unit = METRIC_UNITS.get(k, "")
         lines.append(f"  {k:18s} min {st['min']:.4f}  median {st['median']:.4f}  p95 {st['p95']:.4f}  "
                      f"max {st['max']:.4f} {unit}")
     lines += [f"  figure: {f}" for f in figs]
     _emit(args, data, "\n".join(lines))
-    return 0 if data["stable"] == data["draws"] else 1
+    return 0 if data["stable"] == data["n_draws"] else 1
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    """Campaigns: the cross product of a campaign file, resumable, on the local pool or a Dask cluster."""
+    from .campaign.run import format_campaign, run_campaign
+
+    r = run_campaign(args.file, args.out, scheduler=args.scheduler, workers=args.workers, progress=not args.json,
+                     restart=args.restart, plots=not args.no_plots)
+    _emit(args, r, format_campaign(r))
+    if r["interrupted"]:
+        return 130
+    return 0 if all(d["unstable_flights"] == 0 for d in r["combinations"].values()) else 1
+
+
+def _engine_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run on this Dask scheduler (default: $DASK_SCHEDULER_ADDRESS, else a local process pool)")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="processes of the local pool (default: one per core, at most 2; 1: in-process)")
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -438,7 +457,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", type=Path, default=Path("out"))
     p.add_argument("--no-plots", action="store_true")
+    _engine_options(p)
     p.set_defaults(func=cmd_montecarlo)
+
+    p = sub.add_parser("campaign", help="a campaign file: scenarios x vehicles x boxes x failures x seeds, resumable")
+    p.add_argument("file", type=Path)
+    p.add_argument("--out", type=Path, default=None, help="results directory (default: out/campaign_NAME)")
+    p.add_argument("--restart", action="store_true", help="discard the results already in --out")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--no-plots", action="store_true")
+    _engine_options(p)
+    p.set_defaults(func=cmd_campaign)
 
     p = sub.add_parser("bench", help="speed benchmarks")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -50,7 +50,7 @@ def test_monte_carlo_progress_on_a_terminal_only():
     assert "Monte Carlo" not in out.split("\n", 1)[1]          # the bar is on stderr, the report on stdout
 
     rc, out, shown = run_on_terminal([*CMD, "--json"])
-    assert rc in (0, 1) and json.loads(out)["draws"] == 3
+    assert rc in (0, 1) and json.loads(out)["n_draws"] == 3
     assert "Monte Carlo" not in shown and "draw/s" not in shown, shown
 
     r = subprocess.run(CMD, capture_output=True, text=True, timeout=300)    # stderr a pipe: quiet

@@ -112,7 +112,7 @@ def test_monte_carlo_200_draws_keep_scenario_2_stable():
     # issue: 200 draws of m, I_xx, I_yy, I_zz and six motor time constants within +-20 %
     mc = monte_carlo(MISSIONS / "paper_5_2_waypoints.yaml", draws=200, spread=0.2, seed=0)
     s = mc.summary()
-    assert s["draws"] == 200 and s["stable"] == 200
+    assert s["n_draws"] == 200 and s["stable"] == 200
     assert s["metrics"]["max_pos_error"]["max"] < 1.0
     assert all(r["status"] == "completed" for r in mc.runs)
 

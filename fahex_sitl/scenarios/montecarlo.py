@@ -4,9 +4,7 @@ controllers and the allocation keep their nominal model; only the simulated vehi
 
 from __future__ import annotations
 
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,12 +43,18 @@ def check_draws(draws: int, spread: float) -> None:
 
 
 def _one(args) -> dict:
-    path, pert = args
-    scn = load_scenario(path)
-    res = run_scenario(scn, Path(path).parent, perturbation=pert)
+    """One draw's record: a pure function of (scenario, draw index, its factors), wherever it runs. The scenario
+    travels parsed; the files it names (vehicle, controllers) are read on the worker, relative to ``base``."""
+    index, scn, base, pert = args
+    res = run_scenario(scn, base, perturbation=pert)
     m = {k: res.metrics.get(k) for k in METRICS}
-    return {"status": res.status.value, "passed": res.passed, "failures": res.failures, **m,
+    return {"draw": index, "status": res.status.value, "passed": res.passed, "failures": res.failures, **m,
             "factors": [pert.mass_scale, *pert.inertia_scale, *pert.time_constant_scale]}
+
+
+def _chunk(jobs: list) -> list[tuple[int, dict]]:
+    """The engine's unit of work: ``(draw index, record)`` for each job."""
+    return [(j[0], _one(j)) for j in jobs]
 
 
 @dataclass
@@ -59,12 +63,15 @@ class MonteCarloResult:
     runs: list[dict]
     spread: float
     seconds: float
+    seed: int = 0
+    engine: str = ""
 
     def summary(self) -> dict:
+        """Counts and metric statistics; ``draws``: the per-draw records in draw order (the same on any engine)."""
         stable = [r for r in self.runs if r["status"] not in (ExitStatus.DIVERGED.value, ExitStatus.CRASHED.value)]
-        out = {"name": self.name, "draws": len(self.runs), "stable": len(stable),
-               "passed": sum(r["passed"] for r in self.runs), "spread": self.spread, "seconds": self.seconds,
-               "metrics": {}}
+        out = {"name": self.name, "n_draws": len(self.runs), "stable": len(stable),
+               "passed": sum(r["passed"] for r in self.runs), "spread": self.spread, "seed": self.seed,
+               "seconds": self.seconds, "engine": self.engine, "draws": self.runs, "metrics": {}}
         for k in METRICS:
             vals = np.array([r[k] for r in self.runs if r[k] is not None], dtype=float)
             if vals.size:
@@ -77,33 +84,38 @@ class MonteCarloResult:
 
 
 def monte_carlo(path: str | Path, draws: int = 200, spread: float = 0.2, seed: int = 0,
-                workers: int | None = None, progress: bool = False) -> MonteCarloResult:
-    """Run ``draws`` perturbed copies of the scenario at ``path`` (in parallel processes).
+                workers: int | None = None, progress: bool = False, scheduler: str | None = None) -> MonteCarloResult:
+    """Run ``draws`` perturbed copies of the scenario at ``path`` on the campaign engine: a local process pool of
+    ``workers``, or the Dask cluster at ``scheduler`` (or ``DASK_SCHEDULER_ADDRESS``).
 
     The scenario is read here first, so that a mistake in it is one ConfigError before any worker starts (errors
-    in a worker come back as they are: ConfigError pickles). ``progress``: a bar on stderr if it is a terminal.
+    in a worker come back as they are: ConfigError pickles). The records come back in draw order whatever order
+    they completed in. ``progress``: a bar on stderr if it is a terminal.
     """
+    from ..campaign.engine import Engine
     from ..progress import bar
 
     t0 = time.perf_counter()
     check_draws(draws, spread)
-    name = load_scenario(path).name
+    scn = load_scenario(path)
+    name = scn.name
     perts = draw_perturbations(draws, spread, seed)
-    jobs = [(str(path), p) for p in perts]
-    workers = workers or min(2, os.cpu_count() or 1)
-    with bar(total=draws, desc=f"Monte Carlo {name}", unit="draw", enabled=progress) as b:
-        if workers > 1:
-            with ProcessPoolExecutor(max_workers=min(workers, draws)) as ex:
-                runs = []
-                for r in ex.map(_one, jobs, chunksize=max(1, min(4, draws // (2 * workers)))):
-                    runs.append(r)
-                    b.update()
-        else:
-            runs = []
-            for j in jobs:
-                runs.append(_one(j))
+    base = str(Path(path).resolve().parent)
+    jobs = [(i, scn, base, p) for i, p in enumerate(perts)]
+    by_draw: dict[int, dict] = {}
+    with Engine(scheduler, workers) as engine, \
+            bar(total=draws, desc=f"Monte Carlo {name}", unit="draw", enabled=progress) as b:
+        where = engine.describe()
+        results = engine.run(_chunk, jobs)
+        try:
+            for i, rec in results:
+                by_draw.setdefault(i, rec)
                 b.update()
-    return MonteCarloResult(name, runs, spread, time.perf_counter() - t0)
+        finally:
+            if hasattr(results, "close"):
+                results.close()
+    runs = [by_draw[i] for i in range(draws)]
+    return MonteCarloResult(name, runs, spread, time.perf_counter() - t0, seed, where)
 
 
 def plot_monte_carlo(mc: MonteCarloResult, out_dir: str | Path) -> Path:
@@ -136,7 +148,7 @@ def plot_monte_carlo(mc: MonteCarloResult, out_dir: str | Path) -> Path:
     ax.set_ylabel("yaw inertia factor I_zz / I_zz,nominal")
     ax.set_title("each draw, coloured by its max position error", fontsize=9)
     s = mc.summary()
-    fig.suptitle(f"Monte Carlo {mc.name}: {s['draws']} draws, ±{100 * mc.spread:.0f} % on m, I, motor τ — "
+    fig.suptitle(f"Monte Carlo {mc.name}: {s['n_draws']} draws, ±{100 * mc.spread:.0f} % on m, I, motor τ — "
                  f"{s['stable']} stable, {s['passed']} passed", fontsize=11)
     fig.tight_layout()
     p = out / f"montecarlo_{mc.name}.png"
