@@ -380,6 +380,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
         _emit(args, data, "\n".join(f"{k:32s} {v}" for k, v in data.items()))
         return 0 if data["stop_reason"] == "sim_duration" and data["error_total"] == 0 \
             and data["memory_growth_mb"] < 10.0 else 1
+    if args.campaign:
+        from .campaign.bench import bench_campaign
+
+        data = bench_campaign(flights=48 if args.quick else 96)
+        _emit(args, data, "\n".join(f"{k:48s} {v:10.3f}" for k, v in data.items()))
+        return 0
     from .bench import run_benchmarks
 
     data = run_benchmarks(quick=args.quick, design=args.design, sitl=not args.no_sitl)
@@ -474,6 +480,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     p.add_argument("--design", action="store_true", help="also time the whole cascade design")
     p.add_argument("--no-sitl", action="store_true", help="skip the MAVLink/UDP benchmarks of the SITL daemon")
+    p.add_argument("--campaign", action="store_true", help="the campaign engine instead: flights/s with 1 and 2 "
+                   "local workers (scaling efficiency), overhead per flight on Dask against in-process")
     p.add_argument("--soak", type=positive_float, nargs="?", const=1.0, default=None, metavar="HOURS",
                    help="soak run instead: HOURS simulated hours of looping missions as fast as possible (default 1)")
     p.set_defaults(func=cmd_bench)

@@ -4,9 +4,11 @@ or on a Dask distributed cluster (``--scheduler tcp://HOST:PORT`` or ``DASK_SCHE
 
 API
 ---
-``Engine(scheduler=None, workers=None)``
+``Engine(scheduler=None, workers=None, chunk=None, pool=False)``
     ``scheduler``: a Dask scheduler address; None reads ``DASK_SCHEDULER_ADDRESS`` and, if that is unset too, runs
-    a local pool of ``workers`` processes (default: one per core, at most 2 here). ``workers=1`` runs in-process.
+    a local pool of ``workers`` processes (default: one per core, at most 2 here). ``workers=1`` runs in-process
+    unless ``pool`` (a pool of one worker process: the benchmark's baseline). ``chunk``: items per task (default
+    :func:`chunk_size`).
 ``Engine.run(fn, items, keys)``
     Iterator of ``(key, result)`` in completion order; ``fn(list_of_items) -> list of (key, result)`` is called on
     chunks of ``items``. An exception in ``fn`` (a ConfigError in a scenario) stops the run and reaches the caller
@@ -44,7 +46,8 @@ def _ignore_sigint() -> None:  # local workers: Ctrl-C is the driver's to handle
 
 
 class Engine:
-    def __init__(self, scheduler: str | None = None, workers: int | None = None, chunk: int | None = None):
+    def __init__(self, scheduler: str | None = None, workers: int | None = None, chunk: int | None = None,
+                 pool: bool = False):
         from ..config import ConfigError
 
         self.address = scheduler or os.environ.get(SCHEDULER_ENV) or None
@@ -52,6 +55,7 @@ class Engine:
             raise ConfigError("--workers", "", f"must be >= 1, got {workers}")
         self.workers = workers or min(2, os.cpu_count() or 1)
         self.chunk = chunk
+        self.pool = pool
         self._client = None
 
     # -- Dask ----------------------------------------------------------------------------------------------------
@@ -64,7 +68,8 @@ class Engine:
             except ImportError as exc:  # pragma: no cover - a dependency
                 raise ConfigError("--scheduler", "", f"dask distributed is not installed ({exc})") from None
             try:
-                self._client = Client(self.address, timeout="20s", set_as_default=False)
+                # connect timeout: dask config distributed.comm.timeouts.connect (default 30 s)
+                self._client = Client(self.address, set_as_default=False)
             except (OSError, TimeoutError, ValueError, TypeError) as exc:
                 raise ConfigError("--scheduler", "", f"cannot reach the Dask scheduler at {self.address} "
                                                      f"({type(exc).__name__}: {exc})") from None
@@ -79,7 +84,7 @@ class Engine:
 
     def describe(self) -> str:
         if self.address is None:
-            return "in-process" if self.workers == 1 else f"local pool, {self.workers} processes"
+            return "in-process" if self.workers == 1 and not self.pool else f"local pool, {self.workers} processes"
         info = self._connect().scheduler_info()
         ws = info.get("workers", {})
         return f"dask {self.address}: {len(ws)} workers, {sum(w.get('nthreads', 1) for w in ws.values())} threads"
@@ -103,7 +108,7 @@ class Engine:
         chunks = [list(items[i:i + size]) for i in range(0, len(items), size)]
         if self.address is not None:
             return self._run_dask(fn, chunks)
-        if self.workers == 1:
+        if self.workers == 1 and not self.pool:
             return (kr for c in chunks for kr in fn(c))
         return self._run_local(fn, chunks)
 
