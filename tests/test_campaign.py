@@ -190,7 +190,8 @@ def test_linear_sector_check_inside_and_past_the_margin():
     assert bad and all(r["lin_stable"] for r in rows[0.5])  # stability margin ~4.9 (docs/design.md): none unstable
     assert all(r["lin_max_real"] >= -0.6 or r["lin_min_damping"] <= 0.55 for r in bad)
     where = _where(rows[0.5], bad)
-    assert set(where["shift_sd"]) == set(PARAMETERS) and len(where["violator_range"]) == 3
+    assert set(where["shift_sd"]) == set(PARAMETERS) == set(where["violator_mean"])
+    assert all(0.0 <= x <= 1.0 for x in where["violators_above_nominal"].values())
 
 
 @pytest.mark.parametrize("body, words", [
@@ -224,3 +225,15 @@ def test_unreachable_scheduler_and_changed_campaign_are_refused(tmp_path):
     again = subprocess.run([*CLI, "campaign", str(camp), "--out", str(tmp_path / "o")], capture_output=True,
                            text=True, env=ENV, timeout=120)
     assert again.returncode == 2 and "another version" in again.stderr, again.stderr
+
+
+def test_campaign_progress_on_a_terminal_only(tmp_path):
+    """Flights done, rate and ETA on a terminal; nothing but the JSON object under ``--json``."""
+    from test_progress import run_on_terminal
+
+    camp = _campaign(tmp_path, draws=2, duration=1.0)
+    args = [*CLI, "campaign", str(camp), "--workers", "1", "--no-plots"]
+    rc, out, shown = run_on_terminal([*args, "--out", str(tmp_path / "a")])
+    assert rc == 0 and "campaign camp" in shown and "4/4" in shown and "flight" in shown, shown  # tqdm: n/total, rate
+    rc, out, shown = run_on_terminal([*args, "--out", str(tmp_path / "b"), "--json"])
+    assert rc == 0 and json.loads(out)["done"] == 4 and "flight" not in shown, shown

@@ -6,8 +6,9 @@
   of each pair of runs (1 and 2 workers run back to back, so both see the same load on the machine).
 * ``campaign_ms_per_flight_in_process``: the same flights called in a loop in this process.
 * ``campaign_overhead_ms_per_flight_dask``: per flight on a Dask ``LocalCluster`` of one worker process, one flight
-  per task (the worst case), minus in-process; ``_dask_chunked``: with the engine's chunks; ``_local_pool``: the
-  local pool of one process, minus in-process.
+  per task (the worst case), minus in-process (the client connected before the clock starts: once per campaign);
+  ``_dask_chunked``: with the engine's chunks; ``_local_pool``: the local pool of one process (its start included),
+  minus in-process.
 
 Each figure: median of ``runs`` runs (at least 5), with the min and max beside it (:func:`fahex_sitl.bench.spread`).
 """
@@ -78,10 +79,10 @@ def _dask_overhead(items: list, runs: int, inproc: list[float]) -> dict:
             Client(cluster) as client:
         client.run(_warm)
         for _ in range(runs):
-            with Engine(cluster.scheduler_address, chunk=1) as e:
-                one.append(1e3 * _timed_run(e, items) / len(items) - base)
-            with Engine(cluster.scheduler_address) as e:
-                chunked.append(1e3 * _timed_run(e, items) / len(items) - base)
+            for chunk, sink in ((1, one), (None, chunked)):
+                with Engine(cluster.scheduler_address, chunk=chunk) as e:
+                    e.slots()  # connected before the clock starts: the connection is per campaign, not per flight
+                    sink.append(1e3 * _timed_run(e, items) / len(items) - base)
     return {**spread("campaign_overhead_ms_per_flight_dask", one),
             **spread("campaign_overhead_ms_per_flight_dask_chunked", chunked)}
 

@@ -25,15 +25,18 @@ def box_scale(ranges: np.ndarray) -> float:
 
 
 def _where(rows: list[dict], bad: list[dict]) -> dict:
-    """Where the violations are: per parameter, the violators' mean factor against all draws' (in standard
-    deviations of the draws); the parameters sorted by how far apart they are."""
+    """Where the violations are: per parameter, the violators' mean factor against all draws' (the shift in standard
+    deviations of the draws) and the share of violators with the parameter above nominal; the parameters sorted
+    by how far apart the means are."""
     f = np.array([[r[f"f_{p}"] for p in PARAMETERS] for r in rows])
     g = np.array([[r[f"f_{p}"] for p in PARAMETERS] for r in bad])
     sd = np.where(f.std(axis=0) > 0, f.std(axis=0), 1.0)
     shift = (g.mean(axis=0) - f.mean(axis=0)) / sd
     order = np.argsort(-np.abs(shift))
     return {"shift_sd": {PARAMETERS[i]: float(shift[i]) for i in order},
-            "violator_range": {PARAMETERS[i]: [float(g[:, i].min()), float(g[:, i].max())] for i in order[:3]}}
+            "violator_mean": {PARAMETERS[i]: float(g[:, i].mean()) for i in order},
+            "all_mean": {PARAMETERS[i]: float(f[:, i].mean()) for i in order},
+            "violators_above_nominal": {PARAMETERS[i]: float(np.mean(g[:, i] > 1.0)) for i in order}}
 
 
 def _group(rows: list[dict], margins: dict | None, scale: float | None) -> dict:
@@ -112,16 +115,19 @@ def format_summary(s: dict) -> list[str]:
                          f"({100 * d['leave_sector_fraction']:.2f} %), {d['destabilised']} destabilise; slowest "
                          f"Re {d['worst_lin_max_real']:.3f}, least zeta {d['worst_lin_min_damping']:.3f}{pred}")
             if "where" in d:
-                top = list(d["where"]["shift_sd"].items())[:3]
-                rng = d["where"]["violator_range"]
+                w = d["where"]
                 lines.append("    violations where: " + ", ".join(
-                    f"{p} {sh:+.2f} sd (factors {rng[p][0]:.2f}-{rng[p][1]:.2f})" for p, sh in top))
+                    f"{p} mean factor {w['violator_mean'][p]:.2f} (all draws {w['all_mean'][p]:.2f}, {sh:+.2f} sd; "
+                    f"{100 * w['violators_above_nominal'][p]:.0f} % above nominal)"
+                    for p, sh in list(w["shift_sd"].items())[:3]))
     return lines
 
 
-def plot_campaign(rows: list[dict], out: str | Path, name: str, sigma: float = 0.6) -> list[Path]:
+def plot_campaign(rows: list[dict], out: str | Path, name: str, sigma: float = 0.6,
+                  zeta_min: float = 0.55) -> list[Path]:
     """``campaign_NAME_hist.png`` (metric histograms per box) and ``campaign_NAME_worst.png`` (each parameter's
-    factor against the worst-case measure: the linearised slowest Re s if checked, else the max position error)."""
+    factor against the worst-case measure: with the linear check the least damping, or the slowest Re s if a
+    violation is a slow pole, with the sector edge; else the max position error)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -143,22 +149,26 @@ def plot_campaign(rows: list[dict], out: str | Path, name: str, sigma: float = 0
         ax.legend(fontsize=7)
     if lin:
         np.atleast_1d(axes)[3].axvline(-sigma, color="r", lw=0.8, ls="--", label="sector edge")
+        np.atleast_1d(axes)[4].axvline(zeta_min, color="r", lw=0.8, ls="--", label="sector edge")
     fig.suptitle(f"campaign {name}: {len(rows)} flights", fontsize=10)
     fig.tight_layout()
     paths = [out / f"campaign_{name}_hist.png"]
     fig.savefig(paths[0], dpi=100)
     plt.close(fig)
-    y = "lin_max_real" if lin else "max_pos_error"
+    y, edge = "max_pos_error", None
+    if lin:  # the measure the violations cross: damping unless a pole is too slow
+        slow = any(not r["lin_in_sector"] and r["lin_max_real"] >= -sigma for r in rows)
+        y, edge = ("lin_max_real", -sigma) if slow else ("lin_min_damping", zeta_min)
     fig, axes = plt.subplots(2, 5, figsize=(17, 6.5), sharey=True)
     for ax, p in zip(axes.ravel(), PARAMETERS):
-        for b in boxes:
+        for b in sorted(boxes, key=lambda b: -sum(r["box"] == b for r in rows)):  # the largest set first
             rs = [r for r in rows if r["box"] == b and r.get(y) is not None]
             bad = [r for r in rs if (not r["lin_in_sector"] if lin else r["status"] in UNSTABLE)]
             ax.scatter([r[f"f_{p}"] for r in rs], [r[y] for r in rs], s=2, alpha=0.35, label=b)
             if bad:
                 ax.scatter([r[f"f_{p}"] for r in bad], [r[y] for r in bad], s=6, c="r", marker="x")
-        if lin:
-            ax.axhline(-sigma, color="r", lw=0.6, ls="--")
+        if edge is not None:
+            ax.axhline(edge, color="r", lw=0.6, ls="--")
         ax.set(xlabel=f"{p} factor")
         ax.grid(True, alpha=0.3)
     axes[0, 0].set_ylabel(y)

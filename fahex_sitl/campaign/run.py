@@ -80,7 +80,7 @@ def run_campaign(path: str | Path, out: str | Path | None = None, *, scheduler: 
               "mu_margins": margins, "combinations": summarize(rows, margins, scales) if rows else {},
               "figures": []}
     if plots and rows and not interrupted:
-        report["figures"] = [str(p) for p in plot_campaign(rows, out, c.name, c.sector.sigma)]
+        report["figures"] = [str(p) for p in plot_campaign(rows, out, c.name, c.sector.sigma, c.sector.zeta_min)]
     (Path(out) / "report.json").write_text(json.dumps(report, indent=1, sort_keys=True, default=float) + "\n")
     return report
 
