@@ -75,7 +75,7 @@ def _dask_overhead(items: list, runs: int, inproc: list[float]) -> dict:
 
     base = statistics.median(inproc)
     one, chunked = [], []
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster) as client:
         client.run(_warm)
         for _ in range(runs):
