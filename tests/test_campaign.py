@@ -98,6 +98,8 @@ def cluster(tmp_path_factory):
             p.wait()
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("dask_cluster")  # one scheduler and its workers for both cluster tests
 def test_montecarlo_draws_identical_on_a_dask_cluster(cluster, tmp_path):
     """``montecarlo FILE --draws 24 --seed 7 --json``: ``draws`` identical field for field with and without
     ``--scheduler`` (two workers, completion order free)."""
@@ -114,6 +116,8 @@ def test_montecarlo_draws_identical_on_a_dask_cluster(cluster, tmp_path):
     assert dask.stderr == "" and local.stderr == ""  # no progress under --json
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("dask_cluster")
 def test_campaign_survives_a_killed_worker(cluster, tmp_path):
     """A worker killed (SIGKILL) mid-campaign: its flights run on the others, every flight is in the table once,
     and the table equals the in-process run of the same campaign."""
@@ -144,6 +148,7 @@ def test_campaign_survives_a_killed_worker(cluster, tmp_path):
         pq.read_table(tmp_path / "local" / "results.parquet").to_pylist()
 
 
+@pytest.mark.slow
 def test_campaign_ctrl_c_then_resume_does_not_redo_finished_flights(tmp_path):
     """SIGINT to the campaign's process group (as Ctrl-C on a terminal): exit 130 with the finished flights stored;
     the same command then runs only the others, and appends nothing twice."""
@@ -237,3 +242,31 @@ def test_campaign_progress_on_a_terminal_only(tmp_path):
     assert rc == 0 and "campaign camp" in shown and "4/4" in shown and "flight" in shown, shown  # tqdm: n/total, rate
     rc, out, shown = run_on_terminal([*args, "--out", str(tmp_path / "b"), "--json"])
     assert rc == 0 and json.loads(out)["done"] == 4 and "flight" not in shown, shown
+
+
+def test_store_keeps_one_row_per_key_and_drops_a_torn_line(tmp_path):
+    """A key is appended once (a second result for it is not counted); a half-written last line (the driver killed
+    mid-write) is cut on reopening, so its flight runs again; the table has one row per key."""
+    from fahex_sitl.campaign.store import ResultStore
+
+    s = ResultStore(tmp_path, "c", "h1")
+    assert s.add("a", {"key": "a", "x": 1.0}) and s.add("b", {"key": "b", "x": None})
+    assert not s.add("a", {"key": "a", "x": 2.0})
+    s.close()
+    with open(tmp_path / "rows.jsonl", "a") as fh:
+        fh.write('{"key": "c", "x"')
+    s = ResultStore(tmp_path, "c", "h1")
+    assert s.done() == {"a", "b"} and s.rows["a"]["x"] == 1.0
+    assert (tmp_path / "rows.jsonl").read_text().count("\n") == 2
+    s.add("c", {"key": "c", "x": 3.0})
+    s.close()
+    import pyarrow.parquet as pq
+
+    paths = s.write_tables()
+    assert pq.read_table(paths[0]).to_pylist() == [{"key": "a", "x": 1.0}, {"key": "b", "x": None},
+                                                   {"key": "c", "x": 3.0}]
+    assert paths[1].read_text().splitlines()[0] == '"key","x"'
+    from fahex_sitl.config import ConfigError
+
+    with pytest.raises(ConfigError, match="another version"):
+        ResultStore(tmp_path, "c", "h2")
