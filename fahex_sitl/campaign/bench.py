@@ -4,6 +4,9 @@
   the whole run timed (pool start included) over ``flights`` flights of the shipped ``hover_pulse`` scenario
   (4 s simulated, the μ campaign's flight) with the ±20 % box; ``campaign_scaling_efficiency``: rate₂ / (2 rate₁),
   of each pair of runs (1 and 2 workers run back to back, so both see the same load on the machine).
+* ``campaign_cpu_ms_per_flight_1`` / ``_2``: CPU time of the pool's worker processes per flight, with one and two
+  workers: the work the engine does per flight, which other jobs on the machine do not change (the wall-clock
+  figures above they do).
 * ``campaign_ms_per_flight_in_process``: the same flights called in a loop in this process.
 * ``campaign_overhead_ms_per_flight_dask``: per flight on a Dask ``LocalCluster`` of one worker process, one flight
   per task (the worst case), minus in-process (the client connected before the clock starts: once per campaign);
@@ -31,6 +34,13 @@ def bench_flights(n: int) -> list:
     return flights(scn.parent / "bench.yaml", c)
 
 
+def _cpu_children() -> float:
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def _timed_run(engine, items) -> float:
     from .flight import fly_many
 
@@ -40,6 +50,15 @@ def _timed_run(engine, items) -> float:
     return time.perf_counter() - t0
 
 
+def _pool_run(workers: int, items) -> tuple[float, float]:
+    """Wall seconds and the pool processes' CPU seconds (reaped children) of one run on a local pool."""
+    from .engine import Engine
+
+    c0 = _cpu_children()
+    wall = _timed_run(Engine(workers=workers, pool=True), items)
+    return wall, _cpu_children() - c0
+
+
 def bench_campaign(flights: int = 96, runs: int = 5) -> dict:
     from ..bench import spread
     from .engine import Engine
@@ -47,20 +66,23 @@ def bench_campaign(flights: int = 96, runs: int = 5) -> dict:
 
     items = bench_flights(flights)
     fly_many(items[:2])  # compile / load the numba cache, build the caches of this process
-    r1, r2, eff, inproc, pool1 = [], [], [], [], []
+    r1, r2, eff, inproc, pool1, cpu1, cpu2 = [], [], [], [], [], [], []
     for _ in range(runs):
         t_in = _timed_run(Engine(workers=1), items)
-        t1 = _timed_run(Engine(workers=1, pool=True), items)
-        t2 = _timed_run(Engine(workers=2), items)
+        t1, c1 = _pool_run(1, items)
+        t2, c2 = _pool_run(2, items)
         inproc.append(1e3 * t_in / flights)
         pool1.append(1e3 * (t1 - t_in) / flights)
         r1.append(flights / t1)
         r2.append(flights / t2)
         eff.append(r2[-1] / (2.0 * r1[-1]))
+        cpu1.append(1e3 * c1 / flights)
+        cpu2.append(1e3 * c2 / flights)
     out = {"campaign_flights": flights, **spread("campaign_flights_per_s_1", r1),
            **spread("campaign_flights_per_s_2", r2), **spread("campaign_scaling_efficiency", eff),
            **spread("campaign_ms_per_flight_in_process", inproc),
-           **spread("campaign_overhead_ms_per_flight_local_pool", pool1)}
+           **spread("campaign_overhead_ms_per_flight_local_pool", pool1),
+           **spread("campaign_cpu_ms_per_flight_1", cpu1), **spread("campaign_cpu_ms_per_flight_2", cpu2)}
     out.update(_dask_overhead(items, runs, inproc))
     return out
 
