@@ -67,10 +67,14 @@ def bench_campaign(flights: int = 96, runs: int = 5) -> dict:
     items = bench_flights(flights)
     fly_many(items[:2])  # compile / load the numba cache, build the caches of this process
     r1, r2, eff, inproc, pool1, cpu1, cpu2 = [], [], [], [], [], [], []
-    for _ in range(runs):
+    for i in range(runs):
         t_in = _timed_run(Engine(workers=1), items)
-        t1, c1 = _pool_run(1, items)
-        t2, c2 = _pool_run(2, items)
+        if i % 2:  # alternate which of the pair goes first: neither always meets the other jobs' start or end
+            t2, c2 = _pool_run(2, items)
+            t1, c1 = _pool_run(1, items)
+        else:
+            t1, c1 = _pool_run(1, items)
+            t2, c2 = _pool_run(2, items)
         inproc.append(1e3 * t_in / flights)
         pool1.append(1e3 * (t1 - t_in) / flights)
         r1.append(flights / t1)
