@@ -127,12 +127,19 @@ def test_campaign_survives_a_killed_worker(cluster, tmp_path):
 
     with Client(cluster["address"], timeout="30s") as c:
         c.wait_for_workers(3, timeout=60)
-    out = tmp_path / "dask"
-    proc = subprocess.Popen([*CLI, "campaign", str(camp), "--out", str(out), "--scheduler", cluster["address"],
-                             "--json", "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=ENV)
-    at_kill = _wait_rows(out, 3, proc)
-    victim.kill()
+        addr = next(a for a, w in c.scheduler_info()["workers"].items() if w.get("name") == "w3")
+        out = tmp_path / "dask"
+        proc = subprocess.Popen([*CLI, "campaign", str(camp), "--out", str(out), "--scheduler", cluster["address"],
+                                 "--json", "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=ENV)
+        _wait_rows(out, 3, proc)
+        t_end = time.monotonic() + 60
+        while not c.processing([addr]).get(addr) and time.monotonic() < t_end:  # the victim holds flights
+            time.sleep(0.005)
+        held = c.processing([addr]).get(addr)
+        victim.kill()
+        at_kill = len(_rows(out))
+    assert held, "the victim never held a chunk"
     assert victim.wait(10) == -signal.SIGKILL
     stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr
