@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..allocation.wls import wls_achieved, wls_active_set
+from ..allocation.wls import SATURATION_TOL, wls_achieved, wls_active_set
 from . import layout as CL
 
 __all__ = ["pack_controller", "ss_output", "ss_advance", "reference_update", "cascade_tick", "wrap_pi"]
@@ -49,6 +49,7 @@ _C_MODE_YAW, _C_YAWRATE, _C_RESET_REF = CL.C_MODE_YAW, CL.C_YAWRATE, CL.C_RESET_
 _S_REF_POS, _S_REF_VEL, _S_REF_YAW, _S_X, _MAXO, _S_F = (CL.S_REF_POS, CL.S_REF_VEL, CL.S_REF_YAW, CL.S_X,
                                                         CL.MAX_ORDER, CL.S_F)
 _S_TILT, _C_TILT_TC, _C_FLAT_SHARE = CL.S_TILT, CL.C_TILT_TC, CL.C_FLAT_SHARE
+_C_DIRECT, _C_FORCE = CL.C_DIRECT, CL.C_FORCE
 
 
 def pack_controller(A, B, C, D, L, low, high) -> np.ndarray:
@@ -206,6 +207,21 @@ def reference_update(cmd: np.ndarray, cst: np.ndarray, dt: float) -> None:
     else:
         e = min(max(cmd[_C_YAWRATE], -rate), rate) * dt
     cst[_S_REF_YAW] = wrap_pi(ryaw + e)
+
+
+@njit(cache=True)
+def _direct_force(direct: int, meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, v: np.ndarray) -> None:
+    """Direct body force on the axes of ``direct`` (bit 1: x, y; bit 2: z) instead of the position loops' output;
+    the reference of those axes follows the measured state, so the loops take over without a jump."""
+    if direct & 1:
+        v[0], v[1] = cmd[_C_FORCE], cmd[_C_FORCE + 1]
+        for i in range(2):
+            cst[_S_REF_POS + i] = meas[i]
+            cst[_S_REF_VEL + i] = meas[3 + i]
+    if direct & 2:
+        v[2] = cmd[_C_FORCE + 2]
+        cst[_S_REF_POS + 2] = meas[2]
+        cst[_S_REF_VEL + 2] = meas[5]
 
 
 @njit(cache=True)
@@ -372,13 +388,17 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
     v[3] = min(max(ur[0], lo0), hi0)
     v[4] = min(max(ur[1], lo1), hi1)
     v[5] = min(max(uy[0], lo2), hi2)
+    direct = int(cmd[_C_DIRECT])
+    if direct != 0:
+        _direct_force(direct, meas, cmd, cst, v)
+        hold_guidance = hold_guidance or (direct & 1) != 0
 
     # ---- allocation
     it, _exact = wls_active_set(M, v, f, lb, ub, wv, wu, gamma, f, wset, ws, max_iter)
     wls_achieved(M, f, ach)
-    nsat = 0
+    nsat = 0   # working rotors at a bound; a failed one (lb == ub == 0) has no range to saturate, and is not counted
     for i in range(6):
-        if f[i] <= lb[i] + 1e-9 or f[i] >= ub[i] - 1e-9:
+        if lb[i] < ub[i] and (f[i] <= lb[i] + SATURATION_TOL or f[i] >= ub[i] - SATURATION_TOL):
             nsat += 1
         out[CL.O_F + i] = f[i]
         out[CL.O_OMEGA + i] = math.sqrt(max(f[i], 0.0) / kt_eff[i]) if kt_eff[i] > 0.0 else 0.0
@@ -392,7 +412,8 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
 
     # ---- controller state updates with anti-windup on what was really applied
     us[0] = min(max(ach[2] - fz_hover, lo_t), hi_t)
-    ss_advance(thr, x, x_thr, e, u, us, tmp)
+    if (direct & 2) == 0:
+        ss_advance(thr, x, x_thr, e, u, us, tmp)
     if not hold_guidance:
         ss_advance(gui, x, x_gui, eg, ug, ugs, tmp)
     ur_s = scratch[58:60]

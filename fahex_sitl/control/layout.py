@@ -25,7 +25,9 @@ C_YAWRATE = 22       # rad/s, used in yaw-rate mode
 C_RESET_REF = 23     # 1: snap the reference to the measured state on the next tick (then cleared)
 C_TILT_TC = 24       # s, time constant of the tilt the force-first split commands (0: none)
 C_FLAT_SHARE = 25    # share of C_FLAT_LIMIT the force keeps in steady banking (the rest is transient headroom)
-N_CMD = 26
+C_DIRECT = 26        # bit 1: body F_x, F_y from C_FORCE (roll/pitch from C_ROLL/C_PITCH with C_ATT_OVR); bit 2: F_z
+C_FORCE = 27         # 27..29 body force FRD (N) of the direct axes (attitude offboard, manual Stabilized/Altitude)
+N_CMD = 30
 
 # ---- cascade memory --------------------------------------------------------------------------------------------------
 S_REF_POS = 0        # 0..2 reference position NED (m)
@@ -48,7 +50,7 @@ O_ACHIEVED = 18      # 18..23 achieved body wrench
 O_ATT_REF = 24       # 24..25 roll, pitch actually commanded to the inner loop (rad)
 O_REF_POS = 26       # 26..28
 O_REF_YAW = 29
-O_N_SAT = 30         # rotors at a bound
+O_N_SAT = 30         # working rotors at a bound (a failed rotor is not counted)
 O_ITER = 31          # allocation iterations
 O_GUID = 32          # 32..35 raw guidance outputs Fx, Fy, phi, theta
 N_OUT = 36

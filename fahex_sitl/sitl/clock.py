@@ -69,12 +69,13 @@ class BootClock:
 
 
 def chunk_ticks(speedup: float, dt: float, wall_chunk_s: float = 0.002, min_sim_s: float = 0.004,
-                max_sim_s: float = 0.02) -> int:
+                max_sim_s: float = 0.04) -> int:
     """Control ticks to advance between two I/O polls.
 
     The chunk is about ``wall_chunk_s`` of wall time at the given speed-up, bounded to ``[min_sim_s, max_sim_s]`` of
-    simulated time (4–20 ms by default: the mission logic then runs at 50–250 Hz of simulated time, and a command
-    never waits more than a few milliseconds). ``speedup <= 0`` (as fast as possible) takes the largest chunk.
+    simulated time (4–40 ms by default, the longest being one period of the autopilot's logic at 25 Hz; a command
+    never waits more than a few milliseconds of wall time). ``speedup <= 0`` (as fast as possible) takes the
+    largest chunk.
 
     Parameters
     ----------
@@ -102,7 +103,6 @@ class Pacer:
     def __init__(self, speedup: float = 1.0, max_lag_s: float = 0.2):
         self.max_lag_s = float(max_lag_s)
         self.overruns = 0
-        self.forgiven_s = 0.0
         self._anchor: tuple[float, float] | None = None
         self.speedup = float(speedup)
 
@@ -141,7 +141,6 @@ class Pacer:
         lag = wall_now - due
         if lag > self.max_lag_s:
             self.overruns += 1
-            self.forgiven_s += lag
             self._anchor = (wall_now, sim_t)
             return 0.0
         return max(0.0, due - wall_now)
