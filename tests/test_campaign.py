@@ -202,7 +202,9 @@ def test_linear_sector_check_inside_and_past_the_margin():
     assert bad and all(r["lin_stable"] for r in rows[0.5])  # stability margin ~4.9 (docs/design.md): none unstable
     assert all(r["lin_max_real"] >= -0.6 or r["lin_min_damping"] <= 0.55 for r in bad)
     where = _where(rows[0.5], bad)
-    assert set(where["shift_sd"]) == set(PARAMETERS) == set(where["violator_mean"])
+    assert set(where["shift_sd"]) == set(PARAMETERS) == set(where["violator_mean"]) == set(where["order"])
+    shifts = [abs(where["shift_sd"][p]) for p in where["order"]]
+    assert shifts == sorted(shifts, reverse=True)
     assert all(0.0 <= x <= 1.0 for x in where["violators_above_nominal"].values())
 
 

@@ -33,7 +33,8 @@ def _where(rows: list[dict], bad: list[dict]) -> dict:
     sd = np.where(f.std(axis=0) > 0, f.std(axis=0), 1.0)
     shift = (g.mean(axis=0) - f.mean(axis=0)) / sd
     order = np.argsort(-np.abs(shift))
-    return {"shift_sd": {PARAMETERS[i]: float(shift[i]) for i in order},
+    return {"order": [PARAMETERS[i] for i in order],  # an explicit list: JSON readers may sort the mappings' keys
+            "shift_sd": {PARAMETERS[i]: float(shift[i]) for i in order},
             "violator_mean": {PARAMETERS[i]: float(g[:, i].mean()) for i in order},
             "all_mean": {PARAMETERS[i]: float(f[:, i].mean()) for i in order},
             "violators_above_nominal": {PARAMETERS[i]: float(np.mean(g[:, i] > 1.0)) for i in order}}
@@ -119,7 +120,7 @@ def format_summary(s: dict) -> list[str]:
                 lines.append("    violations where: " + ", ".join(
                     f"{p} mean factor {w['violator_mean'][p]:.2f} (all draws {w['all_mean'][p]:.2f}, {sh:+.2f} sd; "
                     f"{100 * w['violators_above_nominal'][p]:.0f} % above nominal)"
-                    for p, sh in list(w["shift_sd"].items())[:3]))
+                    for p, sh in ((p, w["shift_sd"][p]) for p in w["order"][:3])))
     return lines
 
 
