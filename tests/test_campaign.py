@@ -121,7 +121,7 @@ def test_montecarlo_draws_identical_on_a_dask_cluster(cluster, tmp_path):
 def test_campaign_survives_a_killed_worker(cluster, tmp_path):
     """A worker killed (SIGKILL) mid-campaign: its flights run on the others, every flight is in the table once,
     and the table equals the in-process run of the same campaign."""
-    camp = _campaign(tmp_path, draws=18, duration=8.0)
+    camp = _campaign(tmp_path, draws=18, duration=20.0)  # long enough (about 3 s of CPU) to kill a worker mid-run
     victim = cluster["add_worker"](3)
     from distributed import Client
 
@@ -132,7 +132,7 @@ def test_campaign_survives_a_killed_worker(cluster, tmp_path):
         proc = subprocess.Popen([*CLI, "campaign", str(camp), "--out", str(out), "--scheduler", cluster["address"],
                                  "--json", "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env=ENV)
-        _wait_rows(out, 3, proc)
+        _wait_rows(out, 1, proc)
         t_end = time.monotonic() + 60
         while not c.processing([addr]).get(addr) and time.monotonic() < t_end:  # the victim holds flights
             time.sleep(0.005)
@@ -142,13 +142,13 @@ def test_campaign_survives_a_killed_worker(cluster, tmp_path):
     assert held, "the victim never held a chunk"
     assert victim.wait(10) == -signal.SIGKILL
     stdout, stderr = proc.communicate(timeout=300)
-    assert proc.returncode == 0, stderr
+    assert proc.returncode in (0, 1), stderr  # 1: a flight crashed (rotor 2 out for 19 s: some draws do)
     r = json.loads(stdout)
     keys = [json.loads(x)["key"] for x in _rows(out)]
     assert at_kill < 36 and len(keys) == 36 == len(set(keys)) and r["done"] == r["ran"] == 36
     local = subprocess.run([*CLI, "campaign", str(camp), "--out", str(tmp_path / "local"), "--workers", "1",
                             "--json", "--no-plots"], capture_output=True, text=True, env=ENV, timeout=300)
-    assert local.returncode == 0, local.stderr
+    assert local.returncode == proc.returncode, local.stderr
     import pyarrow.parquet as pq
 
     assert pq.read_table(out / "results.parquet").to_pylist() == \
@@ -159,7 +159,7 @@ def test_campaign_survives_a_killed_worker(cluster, tmp_path):
 def test_campaign_ctrl_c_then_resume_does_not_redo_finished_flights(tmp_path):
     """SIGINT to the campaign's process group (as Ctrl-C on a terminal): exit 130 with the finished flights stored;
     the same command then runs only the others, and appends nothing twice."""
-    camp = _campaign(tmp_path, draws=15, duration=8.0)
+    camp = _campaign(tmp_path, draws=15, duration=30.0)  # about 4 s of CPU: Ctrl-C lands mid-run
     out = tmp_path / "out"
     args = [*CLI, "campaign", str(camp), "--out", str(out), "--workers", "2", "--json", "--no-plots"]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
@@ -173,7 +173,7 @@ def test_campaign_ctrl_c_then_resume_does_not_redo_finished_flights(tmp_path):
     assert first["interrupted"] and first["done"] == len(before) and 3 <= len(before) < 30
     assert (out / "results.parquet").exists()
     again = subprocess.run(args, capture_output=True, text=True, env=ENV, timeout=300)
-    assert again.returncode == 0, again.stderr
+    assert again.returncode in (0, 1), again.stderr  # 1: a flight crashed (rotor 2 out), not a failure here
     r = json.loads(again.stdout)
     after = _rows(out)
     assert r["skipped"] == len(before) and r["ran"] == 30 - len(before) and r["done"] == 30
