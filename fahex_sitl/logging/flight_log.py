@@ -270,21 +270,23 @@ class FlightLogger:
         ts = int(t_sim * 1e6)
         ap = self.ap
         st = ap.state
-        write = self._w.write
+        due = []                           # written together: one file write per sample
         for entry in self._sched:          # [next, interval, values function, topic, last values]
             if entry[1] > 0.0:
                 if t_sim < entry[0]:
                     continue
                 nxt = entry[0] + entry[1]
                 entry[0] = nxt if nxt > t_sim else t_sim + entry[1]
-                write(entry[3], entry[2](ts, ap, st))
+                due.append((entry[3], entry[2](ts, ap, st)))
                 continue
             values = entry[2](ts, ap, st)
             key = values[1:]
             if key != entry[4] or t_sim >= entry[0]:
                 entry[4] = key
                 entry[0] = t_sim + _ON_CHANGE_KEEPALIVE_S
-                write(entry[3], values)
+                due.append((entry[3], values))
+        if due:
+            self._w.write_records(due)
 
     def _v_vehicle_attitude(self, ts, ap, st):
         return [ts, ts, *st.q_nb]

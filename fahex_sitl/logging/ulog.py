@@ -153,6 +153,12 @@ class ULogWriter:
             self._start_data()
         self._f.write(topic.packer.pack(*topic.header, *values))
 
+    def write_records(self, records: Sequence[tuple[Topic, Sequence]]) -> None:
+        """Several data records, ``(topic, values)`` each, in one write (what a logger samples at one instant)."""
+        if not self._in_data:
+            self._start_data()
+        self._f.write(b"".join([t.packer.pack(*t.header, *v) for t, v in records]))
+
     def log(self, level: str | int, text: str, timestamp_us: int) -> None:
         """A logged string (``L``), as PX4's console messages appear in a log."""
         if not self._in_data:
