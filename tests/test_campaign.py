@@ -159,7 +159,10 @@ def test_campaign_survives_a_killed_worker(cluster, tmp_path):
 def test_campaign_ctrl_c_then_resume_does_not_redo_finished_flights(tmp_path):
     """SIGINT to the campaign's process group (as Ctrl-C on a terminal): exit 130 with the finished flights stored;
     the same command then runs only the others, and appends nothing twice."""
-    camp = _campaign(tmp_path, draws=15, duration=30.0)  # about 4 s of CPU: Ctrl-C lands mid-run
+    # 30 flights of 120 simulated seconds in chunks of 2: each chunk takes ~0.5 s of a core even at 500x real time,
+    # so after the first 3 rows at least 12 chunks (~3 s on two workers) are still to run when Ctrl-C lands (with
+    # 30 s flights the run could end before the signal, on a quiet machine)
+    camp = _campaign(tmp_path, draws=15, duration=120.0)
     out = tmp_path / "out"
     args = [*CLI, "campaign", str(camp), "--out", str(out), "--workers", "2", "--json", "--no-plots"]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,

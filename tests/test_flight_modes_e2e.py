@@ -401,7 +401,11 @@ def test_manual_control_with_mavsdk(fahex_sitl):
     vel, att = res["pos_fwd"]
     # full stick: toward MPC_VEL_MANUAL (5 m/s, the vehicle limit) at MPC_ACC_HOR 1 m/s^2, height held, level
     assert vel.north_m_s > 4.5 and abs(vel.east_m_s) < 0.2 and abs(vel.down_m_s) < 0.3
-    assert abs(att.pitch_deg) < 2.0                    # fully actuated: lateral force, no bank
+    # fully actuated: lateral force, not a bank. A conventional multicopter would pitch atan((m a + c2 v^2) / (m g))
+    # = atan((0.67 + 0.41..0.50) / 6.53) ~ 10 deg here (a = 1 m/s^2, v = 4.5..5 m/s); the force-first split banks
+    # only for the demand above the force it keeps while banking (0.7 N): at most atan((1.17 - 0.7) / 6.53) = 4.1
+    # deg with the reference's limits; 5 deg allows for the guidance's tracking correction
+    assert abs(att.pitch_deg) < 5.0
     v = res["pos_hold"]
     assert math.hypot(v.north_m_s, v.east_m_s) < 0.3  # sticks centred: braked (8 m at 1 m/s^2) and holding
     assert res["mode_alt"] == FlightMode.ALTCTL
