@@ -165,8 +165,10 @@ def test_campaign_ctrl_c_then_resume_does_not_redo_finished_flights(tmp_path):
     camp = _campaign(tmp_path, draws=15, duration=120.0)
     out = tmp_path / "out"
     args = [*CLI, "campaign", str(camp), "--out", str(out), "--workers", "2", "--json", "--no-plots"]
+    # SIGINT as a terminal's foreground job has it: a suite started in the background (`cmd &`) passes SIGINT
+    # ignored to its children, and Python then never raises KeyboardInterrupt
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     _wait_rows(out, 3, proc)
     os.killpg(proc.pid, signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
