@@ -73,8 +73,11 @@ def test_square_mission_with_raw_pymavlink(tmp_path):
                 last_pos = m
         assert reached == list(range(len(mission)))
         assert 0x04040000 in modes and 0x05040000 in modes            # Mission, then Return (item 5 is RTL)
-        assert landed == [mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR,
-                          mavlink.MAV_LANDED_STATE_LANDING, mavlink.MAV_LANDED_STATE_ON_GROUND], landed
+        # on a loaded machine the first EXTENDED_SYS_STATE read may still be the one from before the takeoff
+        start = landed.index(mavlink.MAV_LANDED_STATE_TAKEOFF)
+        assert set(landed[:start]) <= {mavlink.MAV_LANDED_STATE_ON_GROUND}, landed
+        assert landed[start:] == [mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR,
+                                  mavlink.MAV_LANDED_STATE_LANDING, mavlink.MAV_LANDED_STATE_ON_GROUND], landed
         assert peak == pytest.approx(15.0, abs=0.8)                   # RTL_RETURN_ALT as set
         assert abs(last_pos.lat - 473977420) < 100 and abs(last_pos.lon - 85455940) < 150   # home, ~1 m
         assert sitl.stop() == 0

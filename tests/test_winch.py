@@ -18,6 +18,10 @@ from sitl_helpers import test_controllers
 from test_sitl_protocol import Bench, M, of_type
 
 
+#: the checks share one vehicle, in file order: one xdist worker for the whole module
+pytestmark = pytest.mark.xdist_group("test_winch.shared")
+
+
 @pytest.fixture(scope="module")
 def bench():
     """One payload vehicle in the air at 10 m, shared by the checks below (in order)."""
@@ -96,8 +100,13 @@ def test_bad_requests_get_result_codes_and_leave_the_cable(bench):
 
 def test_a_resent_command_is_answered_not_executed_twice(bench):
     b, w = bench, bench.winch
+    # pay out first, so that 0.2 m in is not clipped at the shortest line (0.1 m), whichever tests ran before
+    # on this worker
+    assert winch_cmd(b, M.WINCH_RELATIVE_LENGTH_CONTROL, 0.5, 1.0)[0] == M.MAV_RESULT_ACCEPTED
+    b.fly(2.0)
     assert winch_cmd(b, M.WINCH_HOLD)[0] == M.MAV_RESULT_ACCEPTED
     l0 = w.length()[0]
+    assert l0 >= 0.1 + 0.2 + 0.1
     first = M.MAVLink_command_long_message(1, 169, M.MAV_CMD_DO_WINCH, 0, 1, M.WINCH_RELATIVE_LENGTH_CONTROL,
                                            -0.2, 1.0, 0, 0, 0)
     retry = M.MAVLink_command_long_message(1, 169, M.MAV_CMD_DO_WINCH, 1, 1, M.WINCH_RELATIVE_LENGTH_CONTROL,
