@@ -61,44 +61,34 @@ def seed_int(text: str) -> int:
     return _int_at_least(text, 0)
 
 
-def finite_float(text: str) -> float:
-    """argparse type: a finite number."""
+def _float_where(text: str, ok, expected: str, must: str) -> float:
+    """``float(text)`` if it is finite and ``ok(x)``; else an argparse error: "expected {expected}" for text that
+    is not a number, "must be {must}" for a number out of range."""
     import math
 
     try:
         x = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(x):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    if not (math.isfinite(x) and ok(x)):
+        raise argparse.ArgumentTypeError(f"must be {must}, got {text}")
     return x
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite number."""
+    return _float_where(text, lambda x: True, "a number", "a finite number")
 
 
 def positive_float(text: str) -> float:
     """argparse type: a finite number > 0."""
-    import math
-
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not (math.isfinite(x) and x > 0.0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
-    return x
+    return _float_where(text, lambda x: x > 0.0, "a number > 0", "a finite number > 0")
 
 
 def spread_fraction(text: str) -> float:
     """argparse type: a relative half-width 0 <= s < 1 (s >= 1 would draw zero or negative masses)."""
-    import math
-
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}") from None
-    if not (math.isfinite(x) and 0.0 <= x < 1.0):
-        raise argparse.ArgumentTypeError(f"must be in [0, 1) (a spread >= 1 draws zero or negative masses), "
-                                         f"got {text}")
-    return x
+    return _float_where(text, lambda x: 0.0 <= x < 1.0, "a number in [0, 1)",
+                        "in [0, 1) (a spread >= 1 draws zero or negative masses)")
 
 
 def _user_error(exc: BaseException) -> str | None:
