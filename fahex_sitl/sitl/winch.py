@@ -162,18 +162,19 @@ class Winch:
     def _lock(self, _length, _rate):
         if self.length()[0] > self.l_min + _AT:
             return self._refuse(C.MAV_RESULT_DENIED, "Winch: lock needs the line fully retracted")
-        self._freeze()
-        self.flags = 0
-        self._enter("locking")
-        return C.MAV_RESULT_ACCEPTED, ""
+        return self._stop("locking")
 
     def _deliver(self, _length, _rate):
         return self._move(self.l_max, RATE_MAX_M_S, "drop")
 
     def _hold(self, _length, _rate):
+        return self._stop("hold")
+
+    def _stop(self, state: str):
+        """Stop the line where it is and enter ``state`` (hold, locking)."""
         self._freeze()
         self.flags = 0
-        self._enter("hold")
+        self._enter(state)
         return C.MAV_RESULT_ACCEPTED, ""
 
     def _retract(self, _length, _rate):
