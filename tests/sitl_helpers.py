@@ -4,6 +4,7 @@ public ``fahex_sitl`` fixture instead), warm the numba cache, and small raw-pyma
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import socket
@@ -47,6 +48,18 @@ def warm_numba_cache() -> None:
     loop.arm(True)
     loop.advance_ticks(2)
     quat_to_euler(1.0, 0.0, 0.0, 0.0)
+
+
+@contextlib.asynccontextmanager
+async def mavsdk_autopilot(url: str):
+    """A MAVSDK ground station on ``url`` (a vehicle's ``mavsdk_url``): yields the first autopilot it finds."""
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+
+    async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as sdk:
+        await sdk.add_any_connection(url)
+        system = await sdk.first_autopilot(timeout_s=30.0)
+        assert system is not None, "MAVSDK found no autopilot"
+        yield system
 
 
 def udp_port_free(port: int) -> bool:

@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from sitl_helpers import warm_numba_cache
+from sitl_helpers import mavsdk_autopilot, warm_numba_cache
 
 pytestmark = pytest.mark.slow
 
@@ -26,7 +26,6 @@ def _warm():
 
 
 async def _fly_and_fetch(url: str, out_dir) -> dict:
-    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.ftp import FtpAsync
     from mavsdk.asyncio.plugins.log_files import LogFilesAsync
@@ -35,11 +34,7 @@ async def _fly_and_fetch(url: str, out_dir) -> dict:
     from mavsdk.plugins.log_files import LogFilesError
 
     res: dict = {}
-    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(cfg) as sdk:
-        await sdk.add_any_connection(url)
-        system = await sdk.first_autopilot(timeout_s=30.0)
-        assert system is not None, "MAVSDK found no autopilot"
+    async with mavsdk_autopilot(url) as system:
         action, telemetry = ActionAsync(system), TelemetryAsync(system)
         logs, ftp = LogFilesAsync(system), FtpAsync(system)
 

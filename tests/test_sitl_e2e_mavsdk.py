@@ -10,7 +10,7 @@ import asyncio
 import pytest
 
 from fahex_sitl.mission.files import load_mission
-from sitl_helpers import MISSIONS, mavlink, warm_numba_cache
+from sitl_helpers import MISSIONS, mavlink, mavsdk_autopilot, warm_numba_cache
 
 pytestmark = pytest.mark.slow
 
@@ -24,7 +24,6 @@ def _warm():
 
 
 async def _fly(url: str) -> dict:
-    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.mission import MissionAsync
     from mavsdk.asyncio.plugins.param import ParamAsync
@@ -34,11 +33,7 @@ async def _fly(url: str) -> dict:
     square = load_mission(MISSIONS / "square.waypoints")
     waypoints = [it for it in square if it.command == mavlink.MAV_CMD_NAV_WAYPOINT]
     result: dict = {}
-    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(cfg) as sdk:
-        await sdk.add_any_connection(url)
-        system = await sdk.first_autopilot(timeout_s=30.0)
-        assert system is not None, "MAVSDK found no autopilot"
+    async with mavsdk_autopilot(url) as system:
         param, action = ParamAsync(system), ActionAsync(system)
         mission, telemetry = MissionAsync(system), TelemetryAsync(system)
         result["takeoff_alt"] = await param.get_param_float("MIS_TAKEOFF_ALT")

@@ -11,7 +11,7 @@ import time
 import pytest
 
 from fahex_sitl import testing
-from sitl_helpers import command, connect, mavlink as C, wait_heartbeat, wait_msg, warm_numba_cache
+from sitl_helpers import command, connect, mavlink as C, mavsdk_autopilot, wait_heartbeat, wait_msg, warm_numba_cache
 
 pytestmark = pytest.mark.slow
 mavsdk = pytest.importorskip("mavsdk")
@@ -37,7 +37,6 @@ async def _first(gen, timeout=10.0):
 
 
 async def _mavsdk_session(url: str) -> dict:
-    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.geofence import GeofenceAsync
     from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
     from mavsdk.plugins.mission_raw import MissionItem as RawItem
@@ -46,11 +45,7 @@ async def _mavsdk_session(url: str) -> dict:
     from mavsdk.plugins.geofence import Circle, FenceType, GeofenceData, Point, Polygon
 
     out: dict = {}
-    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(cfg) as sdk:
-        await sdk.add_any_connection(url)
-        system = await sdk.first_autopilot(timeout_s=30.0)
-        assert system is not None
+    async with mavsdk_autopilot(url) as system:
         tel, fence, winch = TelemetryAsync(system), GeofenceAsync(system), WinchAsync(system)
         # telemetry IMU: HIGHRES_IMU, SCALED_IMU and RAW_IMU, each asked for with SET_MESSAGE_INTERVAL
         await tel.set_rate_imu(20.0)
