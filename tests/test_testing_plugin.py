@@ -82,3 +82,32 @@ def test_context_manager_with_mission_params_and_signing(tmp_path):
 def test_start_failure_says_why(tmp_path):
     with pytest.raises(SitlError, match="FOO_BAR: unknown parameter"):
         Sitl(params={"FOO_BAR": 3}, workdir=tmp_path).start()
+
+
+def test_picked_client_ports_are_outside_the_kernels_ephemeral_range():
+    # A port picked for a client (pymavlink/MAVSDK udpin) is released until the client binds it; in the ephemeral
+    # range the kernel could meanwhile give it to any port-0 socket (a vehicle's own link, another worker's test).
+    from fahex_sitl.testing import _ephemeral_ports, free_udp_port
+
+    lo, hi = _ephemeral_ports()
+    if lo < 21000:
+        pytest.skip(f"ephemeral range {lo}-{hi} leaves no room below it")
+    ports = {free_udp_port() for _ in range(50)}
+    assert all(p < lo for p in ports), sorted(ports)
+    assert len(ports) > 1   # picked at random, so that workers do not pick the same port
+
+
+def test_a_vehicle_link_never_binds_a_port_another_of_its_links_sends_to():
+    # Half the kernel's ephemeral ports are declared destinations: a port-0 bind lands on one about every other
+    # time, and the link must give it back and take another. 40 links: a miss without the check has p = 2^-40.
+    from fahex_sitl.sitl.daemon import LinkConfig, UdpLink
+    from fahex_sitl.testing import _ephemeral_ports
+
+    lo, hi = _ephemeral_ports()
+    avoid = frozenset(range(lo + (lo % 2), hi + 1, 2))
+    for i in range(40):
+        link = UdpLink(i, LinkConfig(f"out{i}", ("127.0.0.1", 0), ("127.0.0.1", 9)), sysid=1, avoid_ports=avoid)
+        try:
+            assert link.local[1] not in avoid
+        finally:
+            link.sock.close()

@@ -204,21 +204,37 @@ def signing_key(text: str) -> bytes:
     return hashlib.sha256(t.encode()).digest()
 
 
+def _bound_socket(cfg: LinkConfig, avoid_ports: frozenset[int]) -> socket.socket:
+    """A non-blocking UDP socket bound to ``cfg.bind``.
+
+    A link that binds port 0 takes whatever port the kernel gives, and that may be a port another link of this
+    vehicle sends to: a client (MAVSDK, pymavlink ``udpin:``) that binds it next then fails with "address in use"
+    and the vehicle talks to itself. Such a port is given back and another one taken.
+    """
+    for _ in range(64):
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setblocking(False)
+        try:
+            sock.bind(cfg.bind)
+        except OSError as err:
+            sock.close()
+            raise ConfigError(f"link {cfg.name}", "bind", f"cannot bind UDP {cfg.bind[0]}:{cfg.bind[1]}: "
+                                                          f"{err.strerror or err}") from None
+        if cfg.bind[1] != 0 or sock.getsockname()[1] not in avoid_ports:
+            return sock
+        sock.close()
+    raise ConfigError(f"link {cfg.name}", "bind", "no free UDP port that is not one of this vehicle's destinations")
+
+
 class UdpLink:
     """One UDP socket serving one link: receive from anyone, send to the fixed remote and the recent peers."""
 
-    def __init__(self, index: int, cfg: LinkConfig, sysid: int, compid: int = 1, unix_time=None):
+    def __init__(self, index: int, cfg: LinkConfig, sysid: int, compid: int = 1, unix_time=None,
+                 avoid_ports: frozenset[int] = frozenset()):
         self.index = index
         self.unix_time = unix_time or (lambda: time.time())   # the signing clock (Unix s; read at every packet)
         self.cfg = cfg
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setblocking(False)
-        try:
-            self.sock.bind(cfg.bind)
-        except OSError as err:
-            self.sock.close()
-            raise ConfigError(f"link {cfg.name}", "bind", f"cannot bind UDP {cfg.bind[0]}:{cfg.bind[1]}: "
-                                                          f"{err.strerror or err}") from None
+        self.sock = _bound_socket(cfg, avoid_ports)
         self.local = self.sock.getsockname()
         self.remote = None
         if cfg.remote is not None:
@@ -415,7 +431,8 @@ class SitlDaemon:
                 raise ConfigError(err.source, err.where, err.detail) from None
             except OSError as err:
                 raise ConfigError(str(cfg.mission), "", f"cannot read the mission ({err.strerror or err})") from None
-        self.links = [UdpLink(i, lc, cfg.sysid) for i, lc in enumerate(cfg.links)]
+        destinations = frozenset(lc.remote[1] for lc in cfg.links if lc.remote is not None)
+        self.links = [UdpLink(i, lc, cfg.sysid, avoid_ports=destinations) for i, lc in enumerate(cfg.links)]
         # compile (or load from the cache) the closed loop before announcing "ready": one tick of a throwaway copy
         if cold:
             self.log(f"compiling the flight code, once: ~{estimate:.0f} s (numba; later starts load it from the cache)")

@@ -30,6 +30,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import random
 import shutil
 import signal
 import socket
@@ -53,8 +54,36 @@ class SitlError(RuntimeError):
     """The SITL did not start (its stderr is in the message) or could not be stopped."""
 
 
+def _ephemeral_ports() -> tuple[int, int]:
+    """The range the kernel hands out to sockets bound to port 0 (Linux's default where it cannot be read)."""
+    try:
+        lo, hi = (int(x) for x in Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split())
+        return lo, hi
+    except (OSError, ValueError):
+        return 32768, 60999
+
+
+_PORT_PICKER = random.Random(f"{os.getpid()}-{time.time_ns()}")
+_LOWEST_PICKED_PORT = 20000
+
+
 def free_udp_port(host: str = "127.0.0.1") -> int:
-    """A UDP port nobody is bound to right now on ``host``."""
+    """A UDP port nobody is bound to right now on ``host``, below the kernel's ephemeral range.
+
+    The port is free when picked but not held: a client binds it later. A port from the ephemeral range could in
+    the meantime be handed by the kernel to any socket bound to port 0 (another vehicle's link, a test in another
+    worker), so ports are picked at random below that range, where the kernel never hands them out.
+    """
+    lo, _ = _ephemeral_ports()
+    candidates = range(_LOWEST_PICKED_PORT, lo) if lo - _LOWEST_PICKED_PORT >= 1000 else range(0)
+    for _ in range(200 if candidates else 0):
+        port = _PORT_PICKER.choice(candidates)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind((host, port))
+            except OSError:
+                continue
+            return port
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind((host, 0))
         return s.getsockname()[1]
