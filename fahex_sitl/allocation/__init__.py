@@ -9,13 +9,16 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from .wls import (
-    DEFAULT_GAMMA, DEFAULT_MAX_ITER, DEFAULT_PRIORITY, SATURATION_TOL, AllocationResult, WlsAllocator, WlsWorkspace,
-    make_workspace, priority_weights, wls_achieved, wls_active_set,
-)
+from .defaults import DEFAULT_GAMMA, DEFAULT_MAX_ITER, DEFAULT_PRIORITY, SATURATION_TOL
+
+#: Names of :mod:`.wls` exported here.
+_WLS_NAMES = ("AllocationResult", "WlsAllocator", "WlsWorkspace", "make_workspace", "priority_weights", "wls_achieved",
+              "wls_active_set")
+
 
 if TYPE_CHECKING:  # pragma: no cover
     from .osqp_backend import OsqpAllocator
+    from .wls import WlsAllocator
     from ..model.vehicle import VehicleConfig
 
 __all__ = [
@@ -42,6 +45,8 @@ def make_allocator(vehicle: "VehicleConfig", backend: str = "active_set", **weig
         ``max_iter``; for OSQP also ``settings`` (a mapping of OSQP settings). See :class:`WlsAllocator`.
     """
     if backend == "active_set":
+        from .wls import WlsAllocator
+
         return WlsAllocator.from_vehicle(vehicle, **weights)
     if backend == "osqp":
         from .osqp_backend import OsqpAllocator
@@ -51,6 +56,10 @@ def make_allocator(vehicle: "VehicleConfig", backend: str = "active_set", **weig
 
 
 def __getattr__(name: str) -> Any:
+    if name in _WLS_NAMES:  # imported on first use, so that the defaults load no numba
+        from . import wls
+
+        return getattr(wls, name)
     if name == "OsqpAllocator":  # imported on first use, so the tick path never loads osqp
         from .osqp_backend import OsqpAllocator
 

@@ -61,20 +61,13 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from .defaults import DEFAULT_GAMMA, DEFAULT_MAX_ITER, DEFAULT_PRIORITY, SATURATION_TOL
+
 __all__ = [
     "AllocationResult", "WlsAllocator", "WlsWorkspace", "make_workspace", "wls_active_set", "wls_achieved",
     "wls_saturation", "priority_weights", "DEFAULT_PRIORITY", "DEFAULT_GAMMA", "DEFAULT_MAX_ITER",
     "SATURATION_TOL", "apply_rotor_health",
 ]
-
-#: Default axis priorities for ``[F_x, F_y, F_z, τ_x, τ_y, τ_z]`` (dimensionless, see module docstring).
-DEFAULT_PRIORITY: tuple[float, ...] = (100.0, 100.0, 300.0, 1000.0, 1000.0, 1.0)
-#: Default weight ``γ`` of the wrench error against the preferred-thrust term.
-DEFAULT_GAMMA: float = 1e9
-#: Default cap on active-set iterations (least-squares solves) per call; 6 rotors need far fewer in practice.
-DEFAULT_MAX_ITER: int = 100
-#: A rotor thrust within this distance (N) of a bound is reported as saturated there.
-SATURATION_TOL: float = 1e-9
 
 # Relative tolerance on the Lagrange multipliers: a multiplier counts as negative (release the bound) only below
 # ``−_LAMBDA_RTOL · ‖A_j‖ · ‖d‖``, the size of its rounding error. Without it a degenerate (zero) multiplier that

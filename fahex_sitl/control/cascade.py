@@ -35,10 +35,11 @@ import math
 import numpy as np
 from numba import njit
 
-from ..allocation.wls import SATURATION_TOL, wls_achieved, wls_active_set
+from ..allocation.wls import SATURATION_TOL, WlsWorkspace, wls_achieved, wls_active_set
 from . import layout as CL
 
-__all__ = ["pack_controller", "ss_output", "ss_advance", "reference_update", "cascade_tick", "wrap_pi"]
+__all__ = ["pack_controller", "ss_output", "ss_advance", "reference_update", "cascade_tick", "hover_thrust", "wrap_pi",
+           "N_SCRATCH"]
 
 _C_POS, _C_YAW, _C_VEL, _C_MODE_XY, _C_MODE_Z = CL.C_POS, CL.C_YAW, CL.C_VEL, CL.C_MODE_XY, CL.C_MODE_Z
 _C_ATT_OVR, _C_ROLL, _C_PITCH = CL.C_ATT_OVR, CL.C_ROLL, CL.C_PITCH
@@ -50,6 +51,7 @@ _S_REF_POS, _S_REF_VEL, _S_REF_YAW, _S_X, _MAXO, _S_F = (CL.S_REF_POS, CL.S_REF_
                                                         CL.MAX_ORDER, CL.S_F)
 _S_TILT, _C_TILT_TC, _C_FLAT_SHARE = CL.S_TILT, CL.C_TILT_TC, CL.C_FLAT_SHARE
 _C_DIRECT, _C_FORCE = CL.C_DIRECT, CL.C_FORCE
+_A_WSET = 6   # position of the working set in the allocation ports (fahex_sitl.sim.ports.AllocationPorts)
 
 
 def pack_controller(A, B, C, D, L, low, high) -> np.ndarray:
@@ -223,177 +225,174 @@ def _direct_force(direct: int, meas: np.ndarray, cmd: np.ndarray, cst: np.ndarra
         cst[_S_REF_POS + 2] = meas[2]
         cst[_S_REF_VEL + 2] = meas[5]
 
+#: Floats of the cascade's scratch array (its slices are named where :func:`cascade_tick` takes them).
+N_SCRATCH = 64
+
 
 @njit(cache=True)
-def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, mass: float, g: float,
-                 thr: np.ndarray, gui: np.ndarray, rp: np.ndarray, yw: np.ndarray,
-                 M: np.ndarray, lb: np.ndarray, ub: np.ndarray, wv: np.ndarray, wu: np.ndarray, gamma: float,
-                 kt_eff: np.ndarray, wset: np.ndarray, ws, max_iter: int, scratch: np.ndarray,
-                 out: np.ndarray) -> None:
-    """One control tick of the cascade.
+def _reset(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray) -> None:
+    """Snap the reference to the measured state and clear the controller and tilt memory (disarmed, or asked)."""
+    for i in range(3):
+        cst[_S_REF_POS + i] = meas[i]
+        cst[_S_REF_VEL + i] = 0.0
+    cst[_S_REF_YAW] = meas[8]
+    for i in range(CL.N_LOOPS * _MAXO):
+        cst[_S_X + i] = 0.0
+    cst[_S_TILT] = 0.0
+    cst[_S_TILT + 1] = 0.0
+    cmd[_C_RESET_REF] = 0.0
 
-    Parameters
-    ----------
-    meas : (12,) measured [pos NED, vel NED, roll, pitch, yaw, p, q, r]
-    cmd : (N_CMD,) command vector (``fahex_sitl.control.layout.C_*``)
-    cst : (N_CSTATE,) cascade memory (reference, controller states, last thrusts)
-    dt : control period (s)
-    mass, g : vehicle mass (kg) and gravity (m/s²)
-    thr, gui, rp, yw : packed discrete controllers (:func:`pack_controller`)
-    M, lb, ub, wv, wu, gamma, wset, ws, max_iter : allocation problem (``fahex_sitl.allocation.wls``), with M the
-        effectiveness matrix times rotor health
-    kt_eff : (6,) thrust coefficient times rotor health (N s²); 0 for a failed rotor
-    scratch : (64,) work array
-    out : (N_OUT,) per-tick outputs (``fahex_sitl.control.layout.O_*``)
-    """
-    x = cst
-    e = scratch[0:4]
-    u = scratch[4:8]
-    us = scratch[8:12]
-    tmp = scratch[12:24]
-    v = scratch[24:30]
-    ach = scratch[30:36]
-    f = cst[_S_F:_S_F + 6]
 
-    if cmd[_C_ARMED] == 0.0 or cmd[_C_RESET_REF] != 0.0:
-        for i in range(3):
-            cst[_S_REF_POS + i] = meas[i]
-            cst[_S_REF_VEL + i] = 0.0
-        cst[_S_REF_YAW] = meas[8]
-        for i in range(CL.N_LOOPS * _MAXO):
-            cst[_S_X + i] = 0.0
-        cst[_S_TILT] = 0.0
-        cst[_S_TILT + 1] = 0.0
-        cmd[_C_RESET_REF] = 0.0
-    if cmd[_C_ARMED] == 0.0:
-        for i in range(CL.N_OUT):
-            out[i] = 0.0
-        for i in range(6):
-            f[i] = 0.0
-            wset[i] = 0
-        out[CL.O_REF_POS], out[CL.O_REF_POS + 1], out[CL.O_REF_POS + 2] = meas[0], meas[1], meas[2]
-        out[CL.O_REF_YAW] = meas[8]
-        return
+@njit(cache=True)
+def _disarmed(meas: np.ndarray, f: np.ndarray, alloc, out: np.ndarray) -> None:
+    """Motors stopped: zero outputs and warm start; the reported reference is the measured state."""
+    wset = alloc[_A_WSET]
+    for i in range(CL.N_OUT):
+        out[i] = 0.0
+    for i in range(6):
+        f[i] = 0.0
+        wset[i] = 0
+    out[CL.O_REF_POS], out[CL.O_REF_POS + 1], out[CL.O_REF_POS + 2] = meas[0], meas[1], meas[2]
+    out[CL.O_REF_YAW] = meas[8]
 
-    reference_update(cmd, cst, dt)
-    roll, pitch, yaw = meas[6], meas[7], meas[8]
 
-    # ---- thrust (Eq. 13): [z_ref - z, v_z - v_z,ref] -> dF_z
+@njit(cache=True)
+def _clip(u: float, lo: float, hi: float) -> float:
+    return min(max(u, lo), hi)
+
+
+@njit(cache=True)
+def _thrust(thr: np.ndarray, cst: np.ndarray, meas: np.ndarray, e: np.ndarray, u: np.ndarray) -> float:
+    """Thrust loop (Eq. 13): ``[z_ref − z, v_z − v_z,ref] → δF_z`` (clipped to the controller's limits)."""
     x_thr = _S_X + CL.LOOP_THRUST * _MAXO
     e[0] = cst[_S_REF_POS + 2] - meas[2]
     e[1] = meas[5] - cst[_S_REF_VEL + 2]
-    ss_output(thr, x, x_thr, e, u)
+    ss_output(thr, cst, x_thr, e, u)
     lo_t, hi_t = ss_limits(thr, 0)
-    dfz_cmd = u[0]
-    dfz = min(max(dfz_cmd, lo_t), hi_t)
+    return _clip(u[0], lo_t, hi_t)
+
+
+@njit(cache=True)
+def hover_thrust(mass: float, g: float, roll: float, pitch: float) -> float:
+    """Tilt-compensated hover thrust ``−m g / (cos φ cos θ)`` (body z, N), the compensation capped at 60° of tilt."""
     cc = math.cos(roll) * math.cos(pitch)
     cc = max(cc, 0.5)
-    fz_hover = -mass * g / cc
+    return -mass * g / cc
 
-    # ---- guidance (Eq. 14) in the heading frame
+
+@njit(cache=True)
+def _guidance(gui: np.ndarray, cst: np.ndarray, meas: np.ndarray, eg: np.ndarray, ug: np.ndarray, ugs: np.ndarray,
+              out: np.ndarray) -> None:
+    """Guidance loop (Eq. 14) in the heading frame: position and velocity errors rotated by −ψ → raw outputs ``ug``
+    (F_x, F_y, φ, θ; logged) and their clipped copies ``ugs``."""
     x_gui = _S_X + CL.LOOP_GUIDANCE * _MAXO
+    yaw = meas[8]
     cy, sy = math.cos(yaw), math.sin(yaw)
     ex, ey = cst[_S_REF_POS] - meas[0], cst[_S_REF_POS + 1] - meas[1]
     vx, vy = meas[3] - cst[_S_REF_VEL], meas[4] - cst[_S_REF_VEL + 1]
-    eg = scratch[36:40]
-    ug = scratch[40:44]
-    ugs = scratch[44:48]
     eg[0] = cy * ex + sy * ey
     eg[1] = -sy * ex + cy * ey
     eg[2] = cy * vx + sy * vy
     eg[3] = -sy * vx + cy * vy
-    ss_output(gui, x, x_gui, eg, ug)
+    ss_output(gui, cst, x_gui, eg, ug)
     for i in range(4):
         lo, hi = ss_limits(gui, i)
-        ugs[i] = min(max(ug[i], lo), hi)
+        ugs[i] = _clip(ug[i], lo, hi)
         out[CL.O_GUID + i] = ug[i]
-    fx, fy, phi_c, theta_c = ugs[0], ugs[1], ugs[2], ugs[3]
-    hold_guidance = False
-    flat = cmd[_C_FLAT_LIMIT]
-    tilt_max = cmd[_C_MAX_TILT]
-    if cmd[_C_ATT_OVR] != 0.0 or cmd[_C_LATERAL] == 0.0:
-        # the net lateral acceleration the linear design asks for (Eq. 14), from the raw outputs: clipping the
-        # four outputs one by one would break their balance (the design may use F and tilt against each other)
-        ax = ug[0] / mass - g * ug[3]
-        ay = ug[1] / mass + g * ug[2]
-        if cmd[_C_ATT_OVR] != 0.0:
-            phi_c = min(max(cmd[_C_ROLL], -tilt_max), tilt_max)
-            theta_c = min(max(cmd[_C_PITCH], -tilt_max), tilt_max)
-            fx = mass * (ax + g * theta_c)
-            fy = mass * (ay - g * phi_c)
-            fn = math.sqrt(fx * fx + fy * fy)
-            if fn > flat:
-                fx *= flat / fn
-                fy *= flat / fn
-        else:
-            fx, fy = mass * ax, mass * ay
-            fn = math.sqrt(fx * fx + fy * fy)
-            # level up to the flat limit; once banked, the force keeps only a share of it in steady state and the
-            # rest is headroom for transients (hysteresis: the vehicle levels again below that share)
-            banked = abs(cst[_S_TILT]) + abs(cst[_S_TILT + 1]) > 1e-4
-            share = flat * cmd[_C_FLAT_SHARE] if banked else flat
-            if fn <= share:
-                phi_t, theta_t = 0.0, 0.0
-            else:
-                kx, ky = fx * share / fn, fy * share / fn
-                theta_t = min(max(-(ax - kx / mass) / g, -tilt_max), tilt_max)
-                phi_t = min(max((ay - ky / mass) / g, -tilt_max), tilt_max)
-            # the tilt that carries the excess is low-passed: the guidance was designed for an instantaneous
-            # actuator, and the excess would otherwise reach the (slower) attitude loop at the full force gain
-            tc = cmd[_C_TILT_TC]
-            k = dt / (tc + dt) if tc > 0.0 else 1.0
-            cst[_S_TILT] += k * (phi_t - cst[_S_TILT])
-            cst[_S_TILT + 1] += k * (theta_t - cst[_S_TILT + 1])
-            phi_c, theta_c = cst[_S_TILT], cst[_S_TILT + 1]
-            # the lateral force makes up what the tilt does not (within the flat limit)
-            fx = mass * (ax + g * theta_c)
-            fy = mass * (ay - g * phi_c)
-            fn = math.sqrt(fx * fx + fy * fy)
-            if fn > flat:
-                fx *= flat / fn
-                fy *= flat / fn
-        # anti-windup by conditional integration: while the net demand cannot be met (force and tilt both at
-        # their limits) the guidance state is held (its slow modes are the integral action)
-        dax = ax - (fx / mass - g * theta_c)
-        day = ay - (fy / mass + g * phi_c)
-        for i in range(4):
-            ugs[i] = ug[i]
-        if abs(dax) + abs(day) > 1e-9:
-            hold_guidance = True
-    out[CL.O_ATT_REF], out[CL.O_ATT_REF + 1] = phi_c, theta_c
 
-    # ---- roll/pitch (Eq. 15)
-    x_rp = _S_X + CL.LOOP_ROLLPITCH * _MAXO
-    er = scratch[48:52]
-    ur = scratch[52:54]
-    er[0] = phi_c - roll
-    er[1] = theta_c - pitch
+
+@njit(cache=True)
+def _limit_norm(fx: float, fy: float, limit: float) -> tuple[float, float]:
+    """``(f_x, f_y)`` scaled down to the norm ``limit`` if longer."""
+    fn = math.sqrt(fx * fx + fy * fy)
+    if fn > limit:
+        fx *= limit / fn
+        fy *= limit / fn
+    return fx, fy
+
+
+@njit(cache=True)
+def _banking_tilt(cmd: np.ndarray, cst: np.ndarray, ax: float, ay: float, mass: float, g: float,
+                  dt: float) -> tuple[float, float]:
+    """Force-first split: the (low-passed) roll and pitch that carry what the lateral force cannot.
+
+    Level up to the flat limit; once banked, the force keeps only a share of it in steady state and the rest is
+    headroom for transients (hysteresis: the vehicle levels again below that share). The tilt is low-passed: the
+    guidance was designed for an instantaneous actuator, and the excess would otherwise reach the (slower) attitude
+    loop at the full force gain."""
+    flat, tilt_max = cmd[_C_FLAT_LIMIT], cmd[_C_MAX_TILT]
+    fx, fy = mass * ax, mass * ay
+    fn = math.sqrt(fx * fx + fy * fy)
+    banked = abs(cst[_S_TILT]) + abs(cst[_S_TILT + 1]) > 1e-4
+    share = flat * cmd[_C_FLAT_SHARE] if banked else flat
+    if fn <= share:
+        phi_t, theta_t = 0.0, 0.0
+    else:
+        kx, ky = fx * share / fn, fy * share / fn
+        theta_t = _clip(-(ax - kx / mass) / g, -tilt_max, tilt_max)
+        phi_t = _clip((ay - ky / mass) / g, -tilt_max, tilt_max)
+    tc = cmd[_C_TILT_TC]
+    k = dt / (tc + dt) if tc > 0.0 else 1.0
+    cst[_S_TILT] += k * (phi_t - cst[_S_TILT])
+    cst[_S_TILT + 1] += k * (theta_t - cst[_S_TILT + 1])
+    return cst[_S_TILT], cst[_S_TILT + 1]
+
+
+@njit(cache=True)
+def _lateral(cmd: np.ndarray, cst: np.ndarray, ug: np.ndarray, ugs: np.ndarray, mass: float, g: float,
+             dt: float) -> tuple[float, float, float, float, bool]:
+    """The lateral split: ``(F_x, F_y, φ_ref, θ_ref, hold_guidance)``.
+
+    The paper's literal scheme (``C_LATERAL = 1``) uses the clipped outputs as they are. Otherwise the net lateral
+    acceleration the linear design asks for (Eq. 14) is taken from the raw outputs (clipping the four one by one
+    would break their balance: the design may use F and tilt against each other) and split into a tilt (held, or
+    the banking tilt) and the lateral force that makes up the rest within the flat limit."""
+    if cmd[_C_ATT_OVR] == 0.0 and cmd[_C_LATERAL] != 0.0:
+        return ugs[0], ugs[1], ugs[2], ugs[3], False
+    tilt_max = cmd[_C_MAX_TILT]
+    ax = ug[0] / mass - g * ug[3]
+    ay = ug[1] / mass + g * ug[2]
+    if cmd[_C_ATT_OVR] != 0.0:
+        phi_c = _clip(cmd[_C_ROLL], -tilt_max, tilt_max)
+        theta_c = _clip(cmd[_C_PITCH], -tilt_max, tilt_max)
+    else:
+        phi_c, theta_c = _banking_tilt(cmd, cst, ax, ay, mass, g, dt)
+    fx, fy = _limit_norm(mass * (ax + g * theta_c), mass * (ay - g * phi_c), cmd[_C_FLAT_LIMIT])
+    # anti-windup by conditional integration: while the net demand cannot be met (force and tilt both at their
+    # limits) the guidance state is held (its slow modes are the integral action)
+    dax = ax - (fx / mass - g * theta_c)
+    day = ay - (fy / mass + g * phi_c)
+    for i in range(4):
+        ugs[i] = ug[i]
+    return fx, fy, phi_c, theta_c, abs(dax) + abs(day) > 1e-9
+
+
+@njit(cache=True)
+def _attitude(rp: np.ndarray, cst: np.ndarray, meas: np.ndarray, phi_c: float, theta_c: float, er: np.ndarray,
+              ur: np.ndarray) -> None:
+    """Roll/pitch loop (Eq. 15): ``[φ_ref − φ, θ_ref − θ, p, q] → (τ_x, τ_y)`` (raw)."""
+    er[0] = phi_c - meas[6]
+    er[1] = theta_c - meas[7]
     er[2] = meas[9]
     er[3] = meas[10]
-    ss_output(rp, x, x_rp, er, ur)
-    lo0, hi0 = ss_limits(rp, 0)
-    lo1, hi1 = ss_limits(rp, 1)
-    # ---- yaw
-    x_yw = _S_X + CL.LOOP_YAW * _MAXO
-    ey_ = scratch[54:56]
-    uy = scratch[56:57]
-    ey_[0] = wrap_pi(cst[_S_REF_YAW] - yaw)
-    ey_[1] = meas[11]
-    ss_output(yw, x, x_yw, ey_, uy)
-    lo2, hi2 = ss_limits(yw, 0)
+    ss_output(rp, cst, _S_X + CL.LOOP_ROLLPITCH * _MAXO, er, ur)
 
-    v[0] = fx
-    v[1] = fy
-    v[2] = fz_hover + dfz
-    v[3] = min(max(ur[0], lo0), hi0)
-    v[4] = min(max(ur[1], lo1), hi1)
-    v[5] = min(max(uy[0], lo2), hi2)
-    direct = int(cmd[_C_DIRECT])
-    if direct != 0:
-        _direct_force(direct, meas, cmd, cst, v)
-        hold_guidance = hold_guidance or (direct & 1) != 0
 
-    # ---- allocation
+@njit(cache=True)
+def _yaw(yw: np.ndarray, cst: np.ndarray, meas: np.ndarray, ey: np.ndarray, uy: np.ndarray) -> None:
+    """Yaw loop: ``[wrap(ψ_ref − ψ), r] → τ_z`` (raw)."""
+    ey[0] = wrap_pi(cst[_S_REF_YAW] - meas[8])
+    ey[1] = meas[11]
+    ss_output(yw, cst, _S_X + CL.LOOP_YAW * _MAXO, ey, uy)
+
+
+@njit(cache=True)
+def _allocate(alloc, v: np.ndarray, f: np.ndarray, gamma: float, max_iter: int, ach: np.ndarray,
+              out: np.ndarray) -> None:
+    """Rotor thrusts for the wrench ``v`` (WLS, warm-started from ``f``, in place), what they achieve, and the
+    per-rotor outputs. ``alloc``: :class:`fahex_sitl.sim.ports.AllocationPorts` as a plain tuple."""
+    M, lb, ub, wv, wu, kt_eff, wset, ws_a, ws_b, ws_d, ws_r, ws_rhs, ws_p = alloc
+    ws = WlsWorkspace(ws_a, ws_b, ws_d, ws_r, ws_rhs, ws_p)
     it, _exact = wls_active_set(M, v, f, lb, ub, wv, wu, gamma, f, wset, ws, max_iter)
     wls_achieved(M, f, ach)
     nsat = 0   # working rotors at a bound; a failed one (lb == ub == 0) has no range to saturate, and is not counted
@@ -406,20 +405,80 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
         out[CL.O_ACHIEVED + i] = ach[i]
     out[CL.O_N_SAT] = nsat
     out[CL.O_ITER] = it
+
+
+@njit(cache=True)
+def _advance_states(ctrl, cst: np.ndarray, direct: int, hold_guidance: bool, fz_hover: float, ach: np.ndarray,
+                    scratch: np.ndarray) -> None:
+    """Controller state updates, with observer-form anti-windup on what the allocation really achieved."""
+    _cmd, _cst, thr, gui, rp, yw = ctrl
+    e, u, us, tmp = scratch[0:4], scratch[4:8], scratch[8:12], scratch[12:24]
+    lo, hi = ss_limits(thr, 0)
+    us[0] = _clip(ach[2] - fz_hover, lo, hi)
+    if (direct & 2) == 0:
+        ss_advance(thr, cst, _S_X + CL.LOOP_THRUST * _MAXO, e, u, us, tmp)
+    if not hold_guidance:
+        ss_advance(gui, cst, _S_X + CL.LOOP_GUIDANCE * _MAXO, scratch[36:40], scratch[40:44], scratch[44:48], tmp)
+    ur_s = scratch[58:60]
+    lo0, hi0 = ss_limits(rp, 0)
+    lo1, hi1 = ss_limits(rp, 1)
+    ur_s[0] = _clip(ach[3], lo0, hi0)
+    ur_s[1] = _clip(ach[4], lo1, hi1)
+    ss_advance(rp, cst, _S_X + CL.LOOP_ROLLPITCH * _MAXO, scratch[48:52], scratch[52:54], ur_s, tmp)
+    uy_s = scratch[60:61]
+    lo2, hi2 = ss_limits(yw, 0)
+    uy_s[0] = _clip(ach[5], lo2, hi2)
+    ss_advance(yw, cst, _S_X + CL.LOOP_YAW * _MAXO, scratch[54:56], scratch[56:57], uy_s, tmp)
+
+
+@njit(cache=True)
+def cascade_tick(meas: np.ndarray, ctrl, alloc, dt: float, mass: float, g: float, gamma: float, max_iter: int,
+                 scratch: np.ndarray, out: np.ndarray) -> None:
+    """One control tick of the cascade: reference → thrust, guidance and lateral split → roll/pitch, yaw → wrench
+    → allocation → controller state updates.
+
+    Parameters
+    ----------
+    meas : (12,) measured [pos NED, vel NED, roll, pitch, yaw, p, q, r]
+    ctrl : ``(cmd, cst, thr, gui, rp, yw)`` (:class:`fahex_sitl.sim.ports.ControlPorts` as a plain tuple): the
+        command vector and the cascade memory (``fahex_sitl.control.layout``) and the four packed discrete
+        controllers (:func:`pack_controller`)
+    alloc : the allocation problem (:class:`fahex_sitl.sim.ports.AllocationPorts` as a plain tuple), with M the
+        effectiveness matrix times rotor health and ``kt_eff`` the thrust coefficients times rotor health
+    dt : control period (s); mass, g : vehicle mass (kg) and gravity (m/s²)
+    gamma, max_iter : WLS settings (``fahex_sitl.allocation.wls``)
+    scratch : (N_SCRATCH,) work array; out : (N_OUT,) per-tick outputs (``fahex_sitl.control.layout.O_*``)
+    """
+    cmd, cst, thr, gui, rp, yw = ctrl
+    f = cst[_S_F:_S_F + 6]
+    if cmd[_C_ARMED] == 0.0 or cmd[_C_RESET_REF] != 0.0:
+        _reset(meas, cmd, cst)
+    if cmd[_C_ARMED] == 0.0:
+        _disarmed(meas, f, alloc, out)
+        return
+    reference_update(cmd, cst, dt)
+    dfz = _thrust(thr, cst, meas, scratch[0:4], scratch[4:8])
+    fz_hover = hover_thrust(mass, g, meas[6], meas[7])
+    ug, ugs = scratch[40:44], scratch[44:48]
+    _guidance(gui, cst, meas, scratch[36:40], ug, ugs, out)
+    fx, fy, phi_c, theta_c, hold_guidance = _lateral(cmd, cst, ug, ugs, mass, g, dt)
+    out[CL.O_ATT_REF], out[CL.O_ATT_REF + 1] = phi_c, theta_c
+    ur, uy = scratch[52:54], scratch[56:57]
+    _attitude(rp, cst, meas, phi_c, theta_c, scratch[48:52], ur)
+    _yaw(yw, cst, meas, scratch[54:56], uy)
+    v = scratch[24:30]
+    lo0, hi0 = ss_limits(rp, 0)
+    lo1, hi1 = ss_limits(rp, 1)
+    lo2, hi2 = ss_limits(yw, 0)
+    v[0], v[1], v[2] = fx, fy, fz_hover + dfz
+    v[3], v[4], v[5] = _clip(ur[0], lo0, hi0), _clip(ur[1], lo1, hi1), _clip(uy[0], lo2, hi2)
+    direct = int(cmd[_C_DIRECT])
+    if direct != 0:
+        _direct_force(direct, meas, cmd, cst, v)
+        hold_guidance = hold_guidance or (direct & 1) != 0
+    ach = scratch[30:36]
+    _allocate(alloc, v, f, gamma, max_iter, ach, out)
     out[CL.O_REF_POS], out[CL.O_REF_POS + 1], out[CL.O_REF_POS + 2] = (cst[_S_REF_POS], cst[_S_REF_POS + 1],
                                                                      cst[_S_REF_POS + 2])
     out[CL.O_REF_YAW] = cst[_S_REF_YAW]
-
-    # ---- controller state updates with anti-windup on what was really applied
-    us[0] = min(max(ach[2] - fz_hover, lo_t), hi_t)
-    if (direct & 2) == 0:
-        ss_advance(thr, x, x_thr, e, u, us, tmp)
-    if not hold_guidance:
-        ss_advance(gui, x, x_gui, eg, ug, ugs, tmp)
-    ur_s = scratch[58:60]
-    ur_s[0] = min(max(ach[3], lo0), hi0)
-    ur_s[1] = min(max(ach[4], lo1), hi1)
-    ss_advance(rp, x, x_rp, er, ur, ur_s, tmp)
-    uy_s = scratch[60:61]
-    uy_s[0] = min(max(ach[5], lo2), hi2)
-    ss_advance(yw, x, x_yw, ey_, uy, uy_s, tmp)
+    _advance_states(ctrl, cst, direct, hold_guidance, fz_hover, ach, scratch)

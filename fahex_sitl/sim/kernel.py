@@ -1,0 +1,184 @@
+"""The compiled tick: wind → sensors (and their faults) → cascade → allocation → motors → RK4 physics, one loop.
+
+:func:`run_ticks` advances ``n`` control ticks (each ``steps_per_tick`` physics steps) without returning to Python,
+so the interpreter costs nothing per tick (docs/vehicle.md §6). It reads as ArduPilot's SIM_Aircraft: disturbances
+and wind → forces → dynamics → time. Its ports are the groups of :mod:`fahex_sitl.sim.ports`, passed as plain
+tuples, and flat arrays with the layouts of :mod:`fahex_sitl.sim.layout`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..control import layout as CL
+from ..control.cascade import cascade_tick
+from ..model import layout as L
+from ..model.dynamics import rk4_step
+from ..model.rotation import quat_to_euler, tilt_angle
+from ..model.sensors import N_MEAS, measure
+from ..model.wind import gust_sum, turbulence_update
+from . import layout as S
+
+__all__ = ["run_ticks", "garbage_value"]
+
+_MIX0, _MIX1, _MIX2 = np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
+_W_MEAS, _W_HELD, _W_OUT, _W_DIST, _W_GUST, _W_CASCADE = S.W_MEAS, S.W_HELD, S.W_OUT, S.W_DIST, S.W_GUST, S.W_CASCADE
+
+
+@njit(cache=True)
+def _disturbance(t: float, table: np.ndarray, base: np.ndarray, d: np.ndarray) -> None:
+    """``d ← base`` plus every disturbance row active at ``t``: (t_start, t_end, kind, axis, value)."""
+    for i in range(9):
+        d[i] = base[i]
+    for k in range(table.shape[0]):
+        if table[k, 0] <= t < table[k, 1]:
+            off = 0 if table[k, 2] == 0.0 else 3
+            d[off + int(table[k, 3])] += table[k, 4]
+
+
+@njit(cache=True)
+def garbage_value(step: int, i: int) -> float:
+    """The "garbage" sensor fault's nonsense for component ``i`` at physics step ``step``: uniform on [−10, 10),
+    from a splitmix64 hash of (step, i). It depends on neither the sensor noise settings (the shipped vehicle's
+    sigmas are 0) nor the loop's generator, so a fault does not change the noise of the rest of a seeded run."""
+    z = np.uint64(step * 64 + i) + _MIX0
+    z = (z ^ (z >> np.uint64(30))) * _MIX1
+    z = (z ^ (z >> np.uint64(27))) * _MIX2
+    z = z ^ (z >> np.uint64(31))
+    return 20.0 * (float(z >> np.uint64(11)) / 9007199254740992.0) - 10.0
+
+
+@njit(cache=True)
+def _wind(settings: np.ndarray, wind, t: float, dt: float, row: int, base: np.ndarray, gust: np.ndarray) -> None:
+    """This tick's wind (mean + gusts + turbulence, held over the tick) into ``base[6:9]``."""
+    wind_mean, turb, gusts, turb_noise, _sens, _sigma = wind
+    sigma_t = settings[S.K_TURB_SIGMA]
+    if sigma_t > 0.0:
+        turbulence_update(turb, sigma_t, settings[S.K_TURB_TC], dt, turb_noise[row])
+    gust_sum(t, gusts, gust)
+    for i in range(3):
+        base[6 + i] = wind_mean[i] + turb[i] + gust[i]
+
+
+@njit(cache=True)
+def _sense(y: np.ndarray, wind, row: int, faults: np.ndarray, step: int, meas: np.ndarray,
+           held: np.ndarray) -> None:
+    """The measurement the cascade sees: the noisy state, each group as its fault says (``sim.layout.FAULT_*``)."""
+    _m, _turb, _g, _tn, sens_noise, sigma = wind
+    measure(y, sens_noise[row], sigma, meas)
+    for grp in range(4):
+        f = faults[grp]
+        for i in range(3 * grp, 3 * grp + 3):
+            if f == S.FAULT_OK or (f == S.FAULT_STUCK_XY and i % 3 == 2):  # only the horizontal part is stuck
+                held[i] = meas[i]
+            elif f == S.FAULT_STUCK or f == S.FAULT_STUCK_XY:
+                meas[i] = held[i]
+            else:
+                meas[i] = garbage_value(step, i)
+
+
+@njit(cache=True)
+def _physics(plant, t: float, h: float, steps: int, omega: np.ndarray, d: np.ndarray, stats: np.ndarray) -> float:
+    """``steps`` RK4 steps with the rotor speed commands ``omega`` held; returns the new time."""
+    y, p, base, table, rk_work, diag = plant
+    for _ in range(steps):
+        _disturbance(t, table, base, d)
+        rk4_step(t, y, omega, d, p, 0, h, rk_work, diag)
+        t += h
+        if diag[0] < 0.0 and p[L.P_PAY_ON] != 0.0:
+            stats[S.ST_SLACK_STEPS] += 1.0
+        if diag[1] > stats[S.ST_TOUCHDOWN]:
+            stats[S.ST_TOUCHDOWN] = diag[1]
+    stats[S.ST_ON_GROUND] = diag[2]
+    return t
+
+
+@njit(cache=True)
+def _account(y: np.ndarray, out: np.ndarray, stats: np.ndarray) -> bool:
+    """Saturation and tilt statistics of the tick; False (and the diverged flag set) for a non-finite or runaway
+    state."""
+    if out[CL.O_N_SAT] > 0.0:
+        stats[S.ST_SAT_TICKS] += 1.0
+    tilt = tilt_angle(y[6], y[7], y[8], y[9])
+    if tilt > stats[S.ST_MAX_TILT]:
+        stats[S.ST_MAX_TILT] = tilt
+    ok = True
+    for i in range(L.N_STATE):
+        if not math.isfinite(y[i]):
+            ok = False
+    if not ok or abs(y[0]) > 1e6 or abs(y[1]) > 1e6 or abs(y[2]) > 1e6:
+        stats[S.ST_DIVERGED] = 1.0
+        return False
+    return True
+
+
+@njit(cache=True)
+def _log_row(r: np.ndarray, t: float, y: np.ndarray, out: np.ndarray, diag: np.ndarray, d: np.ndarray,
+             base: np.ndarray, meas: np.ndarray) -> None:
+    """One row of the per-tick log, in the order of :data:`fahex_sitl.sim.layout.LOG_COLUMNS`."""
+    r[0] = t
+    for i in range(6):
+        r[1 + i] = y[i]
+    r[7], r[8], r[9] = quat_to_euler(y[6], y[7], y[8], y[9])
+    for i in range(3):
+        r[10 + i] = y[10 + i]
+        r[13 + i] = out[CL.O_REF_POS + i]
+    r[16] = out[CL.O_REF_YAW]
+    r[17], r[18] = out[CL.O_ATT_REF], out[CL.O_ATT_REF + 1]
+    for i in range(6):
+        r[19 + i] = out[CL.O_WRENCH + i]
+        r[25 + i] = out[CL.O_ACHIEVED + i]
+        r[31 + i] = y[13 + i]
+    r[37] = out[CL.O_N_SAT]
+    r[38] = diag[0]
+    for i in range(6):
+        r[39 + i] = d[i]
+    for i in range(3):
+        r[45 + i] = base[6 + i]
+        r[48 + i] = y[19 + i]
+    for i in range(N_MEAS):
+        r[51 + i] = meas[i]
+    for i in range(4):
+        r[51 + N_MEAS + i] = out[CL.O_GUID + i]
+
+
+@njit(cache=True)
+def run_ticks(n: int, t: float, row0: int, log: np.ndarray, log_row: int, settings: np.ndarray, plant, wind, ctrl,
+              alloc, work: np.ndarray, stats: np.ndarray, faults: np.ndarray) -> float:
+    """Advance ``n`` control ticks from time ``t``; returns the new time.
+
+    Parameters
+    ----------
+    n, t : ticks to run and the time they start at
+    row0 : tick ``k`` uses row ``row0 + k`` of the noise blocks
+    log, log_row : ``log`` (rows ≥ log_row + n, or 0 rows for no log) receives one row per tick from ``log_row``
+    settings : (N_SETTINGS,) the run's scalars (``sim.layout.K_*``)
+    plant, wind, ctrl, alloc : :class:`~fahex_sitl.sim.ports.PlantPorts`, :class:`~.ports.WindPorts`,
+        :class:`~.ports.ControlPorts`, :class:`~.ports.AllocationPorts`, as plain tuples
+    work : (N_WORK,) the per-tick arrays (``sim.layout.W_*``)
+    stats : (N_STATS,) run statistics, accumulated (``sim.layout.ST_*``)
+    faults : (N_FAULTS,) fault of each measurement group (``sim.layout.FAULT_*``)
+    """
+    y, base, diag = plant[0], plant[2], plant[5]
+    h = settings[S.K_H]
+    steps = int(settings[S.K_STEPS])
+    mass, g, gamma = settings[S.K_MASS], settings[S.K_G], settings[S.K_GAMMA]
+    max_iter = int(settings[S.K_MAX_ITER])
+    meas, held = work[_W_MEAS:_W_MEAS + N_MEAS], work[_W_HELD:_W_HELD + N_MEAS]
+    out, d = work[_W_OUT:_W_OUT + CL.N_OUT], work[_W_DIST:_W_DIST + L.N_DIST]
+    gust, scratch = work[_W_GUST:_W_GUST + 3], work[_W_CASCADE:_W_CASCADE + S.N_CASCADE_SCRATCH]
+    omega = out[CL.O_OMEGA:CL.O_OMEGA + 6]
+    dt = h * steps
+    for k in range(n):
+        _wind(settings, wind, t, dt, row0 + k, base, gust)
+        _sense(y, wind, row0 + k, faults, int(round(t / h)), meas, held)
+        cascade_tick(meas, ctrl, alloc, dt, mass, g, gamma, max_iter, scratch, out)
+        t = _physics(plant, t, h, steps, omega, d, stats)
+        if not _account(y, out, stats):
+            return t
+        if log.shape[0] > 0:
+            _log_row(log[log_row + k], t, y, out, diag, d, base, meas)
+    return t
