@@ -41,7 +41,7 @@ def warm_numba_cache() -> None:
     instead of compiling for ~15 s each."""
     from fahex_sitl.model.rotation import quat_to_euler
     from fahex_sitl.model.vehicle import default_vehicle
-    from fahex_sitl.sitl.engine import ClosedLoop
+    from fahex_sitl.sim import ClosedLoop
 
     v = default_vehicle()
     loop = ClosedLoop(v, test_controllers(v))

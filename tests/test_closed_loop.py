@@ -9,7 +9,7 @@ import pytest
 from fahex_sitl.control import layout as CL
 from fahex_sitl.model.params import hover_state
 from fahex_sitl.model.vehicle import default_vehicle
-from fahex_sitl.sitl.engine import DIST_FORCE, ClosedLoop, garbage_value
+from fahex_sitl.sim import DIST_FORCE, ClosedLoop, garbage_value
 
 V = default_vehicle()
 

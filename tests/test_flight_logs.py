@@ -14,7 +14,7 @@ from fahex_sitl.logging.flight_log import TOPICS, FlightLogger, log_path_for
 from fahex_sitl.logging.ulog import ULogWriter
 from fahex_sitl.mavlink.log_server import LOG_DATA_LEN, LogServer, list_logs
 from fahex_sitl.model.vehicle import default_vehicle
-from fahex_sitl.sitl.engine import ClosedLoop
+from fahex_sitl.sim import ClosedLoop
 from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame
 from fahex_sitl.sitl.params import build_param_store
 from fahex_sitl.sitl.vehicle_logic import Autopilot

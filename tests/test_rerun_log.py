@@ -22,7 +22,7 @@ from fahex_sitl.logging.rerun_log import (  # noqa: E402
 from fahex_sitl.model.params import WinchProfile, hover_state  # noqa: E402
 from fahex_sitl.model.rotation import euler_to_quat  # noqa: E402
 from fahex_sitl.model.vehicle import default_vehicle  # noqa: E402
-from fahex_sitl.sitl.engine import DIST_FORCE, ClosedLoop, EngineOptions  # noqa: E402
+from fahex_sitl.sim import DIST_FORCE, ClosedLoop, EngineOptions  # noqa: E402
 
 FLIGHT_S = 4.0
 

@@ -13,7 +13,7 @@ from fahex_sitl.model.params import hover_state
 from fahex_sitl.model.vehicle import default_vehicle
 from fahex_sitl.scenarios.montecarlo import monte_carlo
 from fahex_sitl.scenarios.runner import ExitStatus, run_file
-from fahex_sitl.sitl.engine import DIST_FORCE, ClosedLoop
+from fahex_sitl.sim import DIST_FORCE, ClosedLoop
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 V = default_vehicle()
@@ -153,7 +153,7 @@ def _loaded_design_side(code: str) -> list:
 
 def test_tick_path_never_imports_the_design_toolkit():
     assert _loaded_design_side(
-        "from fahex_sitl.sitl.engine import ClosedLoop\nfrom fahex_sitl.model.vehicle import default_vehicle\n"
+        "from fahex_sitl.sim import ClosedLoop\nfrom fahex_sitl.model.vehicle import default_vehicle\n"
         "c = ClosedLoop(default_vehicle()); c.arm(); c.advance(0.1)") == []
 
 

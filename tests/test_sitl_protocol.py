@@ -21,7 +21,7 @@ from fahex_sitl.control import layout as CL  # noqa: E402
 from fahex_sitl.mission.items import Mission, MissionItem  # noqa: E402
 from fahex_sitl.model.vehicle import default_vehicle  # noqa: E402
 from fahex_sitl.sitl.clock import BootClock, Pacer, chunk_ticks  # noqa: E402
-from fahex_sitl.sitl.engine import ClosedLoop  # noqa: E402
+from fahex_sitl.sim import ClosedLoop  # noqa: E402
 from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame, parse_home  # noqa: E402
 from fahex_sitl.sitl.mavlink_vehicle import CAPABILITIES, FLIGHT_SW_VERSION, MavlinkVehicle  # noqa: E402
 from fahex_sitl.sitl.params import build_param_store  # noqa: E402

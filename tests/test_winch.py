@@ -9,7 +9,7 @@ import pytest
 
 from fahex_sitl.model import layout as L
 from fahex_sitl.model.vehicle import default_vehicle
-from fahex_sitl.sitl.engine import ClosedLoop
+from fahex_sitl.sim import ClosedLoop
 from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame
 from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
 from fahex_sitl.sitl.vehicle_logic import Autopilot

@@ -213,6 +213,10 @@ def _free_lstsq(A, wset, lb, ub, d, R, rhs, p):
     return nf
 
 
+# A numba kernel of 136 lines (40 of them its docstring) that stays whole: it is Härkegård's active-set iteration read
+# as one algorithm (stack the problem, feasible start, then per iteration: free least squares, full step and the
+# multiplier test, or the blocked step). Its helpers (_free_lstsq, _residual, _is_fixed) already hold the linear
+# algebra; what remains shares f, the working set and the residual across the branches and the loop's two exits.
 @numba.njit(cache=True)
 def wls_active_set(M, v, f_d, lb, ub, wv, wu, gamma, f, wset, ws, max_iter):
     """Solve the bounded WLS allocation exactly by Härkegård's active-set method, warm-started, in place.

@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..allocation.wls import SATURATION_TOL, WlsWorkspace, wls_achieved, wls_active_set
+from ..allocation.wls import SATURATION_TOL, wls_achieved, wls_active_set
 from . import layout as CL
 
 __all__ = ["pack_controller", "ss_output", "ss_advance", "reference_update", "cascade_tick", "hover_thrust", "wrap_pi",
@@ -51,7 +51,6 @@ _S_REF_POS, _S_REF_VEL, _S_REF_YAW, _S_X, _MAXO, _S_F = (CL.S_REF_POS, CL.S_REF_
                                                         CL.MAX_ORDER, CL.S_F)
 _S_TILT, _C_TILT_TC, _C_FLAT_SHARE = CL.S_TILT, CL.C_TILT_TC, CL.C_FLAT_SHARE
 _C_DIRECT, _C_FORCE = CL.C_DIRECT, CL.C_FORCE
-_A_WSET = 6   # position of the working set in the allocation ports (fahex_sitl.sim.ports.AllocationPorts)
 
 
 def pack_controller(A, B, C, D, L, low, high) -> np.ndarray:
@@ -244,9 +243,8 @@ def _reset(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _disarmed(meas: np.ndarray, f: np.ndarray, alloc, out: np.ndarray) -> None:
+def _disarmed(meas: np.ndarray, f: np.ndarray, wset: np.ndarray, out: np.ndarray) -> None:
     """Motors stopped: zero outputs and warm start; the reported reference is the measured state."""
-    wset = alloc[_A_WSET]
     for i in range(CL.N_OUT):
         out[i] = 0.0
     for i in range(6):
@@ -274,7 +272,7 @@ def _thrust(thr: np.ndarray, cst: np.ndarray, meas: np.ndarray, e: np.ndarray, u
 
 @njit(cache=True)
 def hover_thrust(mass: float, g: float, roll: float, pitch: float) -> float:
-    """Tilt-compensated hover thrust ``−m g / (cos φ cos θ)`` (body z, N), the compensation capped at 60° of tilt."""
+    """Tilt-compensated hover thrust ``−m g / (cos φ cos θ)`` (body z, N), compensating at most 60° of tilt."""
     cc = math.cos(roll) * math.cos(pitch)
     cc = max(cc, 0.5)
     return -mass * g / cc
@@ -387,12 +385,11 @@ def _yaw(yw: np.ndarray, cst: np.ndarray, meas: np.ndarray, ey: np.ndarray, uy: 
 
 
 @njit(cache=True)
-def _allocate(alloc, v: np.ndarray, f: np.ndarray, gamma: float, max_iter: int, ach: np.ndarray,
+def _allocate(M: np.ndarray, lb: np.ndarray, ub: np.ndarray, wv: np.ndarray, wu: np.ndarray, gamma: float,
+              kt_eff: np.ndarray, wset: np.ndarray, ws, max_iter: int, v: np.ndarray, f: np.ndarray, ach: np.ndarray,
               out: np.ndarray) -> None:
     """Rotor thrusts for the wrench ``v`` (WLS, warm-started from ``f``, in place), what they achieve, and the
-    per-rotor outputs. ``alloc``: :class:`fahex_sitl.sim.ports.AllocationPorts` as a plain tuple."""
-    M, lb, ub, wv, wu, kt_eff, wset, ws_a, ws_b, ws_d, ws_r, ws_rhs, ws_p = alloc
-    ws = WlsWorkspace(ws_a, ws_b, ws_d, ws_r, ws_rhs, ws_p)
+    per-rotor outputs."""
     it, _exact = wls_active_set(M, v, f, lb, ub, wv, wu, gamma, f, wset, ws, max_iter)
     wls_achieved(M, f, ach)
     nsat = 0   # working rotors at a bound; a failed one (lb == ub == 0) has no range to saturate, and is not counted
@@ -408,10 +405,9 @@ def _allocate(alloc, v: np.ndarray, f: np.ndarray, gamma: float, max_iter: int, 
 
 
 @njit(cache=True)
-def _advance_states(ctrl, cst: np.ndarray, direct: int, hold_guidance: bool, fz_hover: float, ach: np.ndarray,
-                    scratch: np.ndarray) -> None:
+def _advance_states(thr: np.ndarray, gui: np.ndarray, rp: np.ndarray, yw: np.ndarray, cst: np.ndarray, direct: int,
+                    hold_guidance: bool, fz_hover: float, ach: np.ndarray, scratch: np.ndarray) -> None:
     """Controller state updates, with observer-form anti-windup on what the allocation really achieved."""
-    _cmd, _cst, thr, gui, rp, yw = ctrl
     e, u, us, tmp = scratch[0:4], scratch[4:8], scratch[8:12], scratch[12:24]
     lo, hi = ss_limits(thr, 0)
     us[0] = _clip(ach[2] - fz_hover, lo, hi)
@@ -432,29 +428,34 @@ def _advance_states(ctrl, cst: np.ndarray, direct: int, hold_guidance: bool, fz_
 
 
 @njit(cache=True)
-def cascade_tick(meas: np.ndarray, ctrl, alloc, dt: float, mass: float, g: float, gamma: float, max_iter: int,
-                 scratch: np.ndarray, out: np.ndarray) -> None:
+def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, mass: float, g: float,
+                 thr: np.ndarray, gui: np.ndarray, rp: np.ndarray, yw: np.ndarray,
+                 M: np.ndarray, lb: np.ndarray, ub: np.ndarray, wv: np.ndarray, wu: np.ndarray, gamma: float,
+                 kt_eff: np.ndarray, wset: np.ndarray, ws, max_iter: int, scratch: np.ndarray,
+                 out: np.ndarray) -> None:
     """One control tick of the cascade: reference → thrust, guidance and lateral split → roll/pitch, yaw → wrench
     → allocation → controller state updates.
 
     Parameters
     ----------
+    The arguments are the fields of :class:`fahex_sitl.sim.ports.ControlPorts` and
+    :class:`~fahex_sitl.sim.ports.AllocationPorts`, one by one: a tuple unpacked on every tick costs a reference
+    count per array, about as much as a control tick's arithmetic.
+
     meas : (12,) measured [pos NED, vel NED, roll, pitch, yaw, p, q, r]
-    ctrl : ``(cmd, cst, thr, gui, rp, yw)`` (:class:`fahex_sitl.sim.ports.ControlPorts` as a plain tuple): the
-        command vector and the cascade memory (``fahex_sitl.control.layout``) and the four packed discrete
-        controllers (:func:`pack_controller`)
-    alloc : the allocation problem (:class:`fahex_sitl.sim.ports.AllocationPorts` as a plain tuple), with M the
-        effectiveness matrix times rotor health and ``kt_eff`` the thrust coefficients times rotor health
+    cmd, cst : command vector and cascade memory (``fahex_sitl.control.layout.C_*``, ``S_*``)
     dt : control period (s); mass, g : vehicle mass (kg) and gravity (m/s²)
-    gamma, max_iter : WLS settings (``fahex_sitl.allocation.wls``)
+    thr, gui, rp, yw : packed discrete controllers (:func:`pack_controller`)
+    M, lb, ub, wv, wu, gamma, wset, ws, max_iter : allocation problem (``fahex_sitl.allocation.wls``), with M the
+        effectiveness matrix times rotor health
+    kt_eff : (6,) thrust coefficient times rotor health (N s²); 0 for a failed rotor
     scratch : (N_SCRATCH,) work array; out : (N_OUT,) per-tick outputs (``fahex_sitl.control.layout.O_*``)
     """
-    cmd, cst, thr, gui, rp, yw = ctrl
     f = cst[_S_F:_S_F + 6]
     if cmd[_C_ARMED] == 0.0 or cmd[_C_RESET_REF] != 0.0:
         _reset(meas, cmd, cst)
     if cmd[_C_ARMED] == 0.0:
-        _disarmed(meas, f, alloc, out)
+        _disarmed(meas, f, wset, out)
         return
     reference_update(cmd, cst, dt)
     dfz = _thrust(thr, cst, meas, scratch[0:4], scratch[4:8])
@@ -477,8 +478,8 @@ def cascade_tick(meas: np.ndarray, ctrl, alloc, dt: float, mass: float, g: float
         _direct_force(direct, meas, cmd, cst, v)
         hold_guidance = hold_guidance or (direct & 1) != 0
     ach = scratch[30:36]
-    _allocate(alloc, v, f, gamma, max_iter, ach, out)
+    _allocate(M, lb, ub, wv, wu, gamma, kt_eff, wset, ws, max_iter, v, f, ach, out)
     out[CL.O_REF_POS], out[CL.O_REF_POS + 1], out[CL.O_REF_POS + 2] = (cst[_S_REF_POS], cst[_S_REF_POS + 1],
                                                                      cst[_S_REF_POS + 2])
     out[CL.O_REF_YAW] = cst[_S_REF_YAW]
-    _advance_states(ctrl, cst, direct, hold_guidance, fz_hover, ach, scratch)
+    _advance_states(thr, gui, rp, yw, cst, direct, hold_guidance, fz_hover, ach, scratch)

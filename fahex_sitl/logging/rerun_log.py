@@ -2,7 +2,7 @@
 
 Two entry points share one set of drawing helpers:
 
-- :func:`write_recording` turns the per-tick log of a finished :class:`~fahex_sitl.sitl.engine.ClosedLoop` run into
+- :func:`write_recording` turns the per-tick log of a finished :class:`~fahex_sitl.sim.ClosedLoop` run into
   an ``.rrd`` file, sending whole columns at once (``send_columns``), so a 60 s flight at 500 Hz is written in a
   fraction of a second;
 - :class:`LiveRecorder` logs one state at a time (row API), for the SITL daemon, to a spawned viewer and/or a file.
@@ -56,7 +56,7 @@ from ..model.geometry import rotor_geometry
 from ..model.vehicle import VehicleConfig
 
 if TYPE_CHECKING:
-    from ..sitl.engine import ClosedLoop
+    from ..sim.closed_loop import ClosedLoop
 
 __all__ = [
     "TIMELINE", "THRUST_SCALE", "FORCE_SCALE", "WIND_SCALE", "TRAIL_SECONDS", "DEFAULT_RATE_HZ",
@@ -314,7 +314,7 @@ def write_recording(loop: ClosedLoop, path: str | Path, *, name: str = "fahex_si
 
     Parameters
     ----------
-    loop : :class:`fahex_sitl.sitl.engine.ClosedLoop` after a run with ``log_capacity > 0``; read are its
+    loop : :class:`fahex_sitl.sim.ClosedLoop` after a run with ``log_capacity > 0``; read are its
         ``logged(...)`` columns, ``vehicle`` (geometry, ``rotors.k_t``) and ``p`` (payload flag, winch profile)
     path : output file (``.rrd``); parent folders are created
     name : Rerun application id (the recording's name in the viewer)
@@ -598,7 +598,7 @@ def render_preview(loop: ClosedLoop, path: str | Path, *, instants: Sequence[flo
 
     Parameters
     ----------
-    loop : :class:`fahex_sitl.sitl.engine.ClosedLoop` after a logged run
+    loop : :class:`fahex_sitl.sim.ClosedLoop` after a logged run
     path : output image (PNG)
     instants : times (s) at which the vehicle is drawn (default: six spread over the run)
     close_up : time (s) of the true-scale panel (default: the middle instant)

@@ -56,3 +56,5 @@ N_DIAG = 3
 # ---- input modes ---------------------------------------------------------------------------------------------------
 MODE_ROTORS = 0          # u = six rotor speed commands (rad/s)
 MODE_WRENCH = 1          # u = body wrench [F; tau] applied directly (rotors frozen), for linearisation / Sect. 4.1
+
+N_MEAS = 12  # measurement vector: [pos_ned(3), vel_ned(3), euler(3) roll pitch yaw, omega_b(3)]

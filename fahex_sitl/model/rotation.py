@@ -14,10 +14,16 @@ __all__ = ["quat_to_euler", "euler_to_quat", "quat_to_dcm", "euler_rates_matrix"
 
 
 @njit(cache=True)
+def cos_tilt(qw: float, qx: float, qy: float, qz: float) -> float:
+    """Cosine of the tilt, the angle between the body z axis and NED down: ``1 − 2 (qx² + qy²)`` (= cos φ cos θ);
+    negative when the vehicle is upside down."""
+    return 1.0 - 2.0 * (qx * qx + qy * qy)
+
+
+@njit(cache=True)
 def tilt_angle(qw: float, qx: float, qy: float, qz: float) -> float:
-    """Tilt (rad): the angle between the body z axis and NED down, ``cos = 1 − 2 (qx² + qy²)`` (= cos φ cos θ)."""
-    c = 1.0 - 2.0 * (qx * qx + qy * qy)
-    return math.acos(min(1.0, max(-1.0, c)))
+    """Tilt (rad): the angle between the body z axis and NED down (:func:`cos_tilt`)."""
+    return math.acos(min(1.0, max(-1.0, cos_tilt(qw, qx, qy, qz))))
 
 
 @njit(cache=True)

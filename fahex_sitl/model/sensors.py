@@ -10,12 +10,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .layout import N_MEAS
 from .rotation import quat_to_euler
 from .vehicle import SensorConfig
 
 __all__ = ["N_MEAS", "measure", "SensorModel"]
-
-N_MEAS = 12  # [pos_ned(3), vel_ned(3), euler(3) roll pitch yaw, omega_b(3)]
 
 
 @njit(cache=True)

@@ -38,7 +38,8 @@ def _draws(unc, scale: float, n: int, rng: np.random.Generator, sigma: float | N
 def _fly(vehicle, unc, delta: np.ndarray, seconds: float = 8.0) -> dict:
     """Fly the parameter combination δ in the nonlinear closed loop from hover, with a 0.5 s torque pulse."""
     from ..model.params import hover_state
-    from ..sitl.engine import DIST_TORQUE, ClosedLoop
+    from ..sim.closed_loop import ClosedLoop
+    from ..sim.layout import DIST_TORQUE
 
     val = unc.values(delta)
     tau = np.array([val[f"tau{i}"] for i in range(1, 7)])

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .runner import ExitStatus, Perturbation, run_scenario
+from .runner import ExitStatus, Perturbation, load_models, run_scenario
 from .spec import load_scenario
 
 __all__ = ["MonteCarloResult", "draw_perturbations", "monte_carlo", "plot_monte_carlo"]
@@ -42,19 +42,25 @@ def check_draws(draws: int, spread: float) -> None:
                                           f"got {spread}")
 
 
-def _one(args) -> dict:
+def _one(args, models=None) -> dict:
     """One draw's record: a pure function of (scenario, draw index, its factors), wherever it runs. The scenario
-    travels parsed; the files it names (vehicle, controllers) are read on the worker, relative to ``base``."""
+    travels parsed; the files it names (vehicle, controllers) are read on the worker, relative to ``base``
+    (``models``: already read, :func:`~fahex_sitl.scenarios.runner.load_models`)."""
     index, scn, base, pert = args
-    res = run_scenario(scn, base, perturbation=pert)
+    res = run_scenario(scn, base, perturbation=pert, models=models)
     m = {k: res.metrics.get(k) for k in METRICS}
     return {"draw": index, "status": res.status.value, "passed": res.passed, "failures": res.failures, **m,
             "factors": [pert.mass_scale, *pert.inertia_scale, *pert.time_constant_scale]}
 
 
 def _chunk(jobs: list) -> list[tuple[int, dict]]:
-    """The engine's unit of work: ``(draw index, record)`` for each job."""
-    return [(j[0], _one(j)) for j in jobs]
+    """The engine's unit of work: ``(draw index, record)`` for each job. The jobs of a chunk fly one scenario, whose
+    vehicle and controllers are read once for all of them (a draw perturbs only the simulated plant)."""
+    if not jobs:
+        return []
+    _, scn, base, _ = jobs[0]
+    models = load_models(scn, base)
+    return [(j[0], _one(j, models)) for j in jobs]
 
 
 @dataclass

@@ -10,15 +10,20 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.artifact import load_cascade
+from ..control.artifact import ControllerArtifact, load_cascade
 from ..model import layout as L
 from ..model.params import WinchProfile, hover_state, initial_state
+from ..model.rotation import cos_tilt
 from ..model.vehicle import SensorConfig, VehicleConfig, load_vehicle
 from ..model.wind import Gust, WindConfig
-from ..sitl.engine import DIST_FORCE, DIST_TORQUE, ClosedLoop, EngineOptions
+from ..sim import layout as S
+from ..sim.closed_loop import ClosedLoop
+from ..sim.layout import DIST_FORCE, DIST_TORQUE
+from ..sim.options import EngineOptions
 from .spec import AXES, Scenario, load_scenario
 
-__all__ = ["ExitStatus", "ScenarioResult", "Perturbation", "build_closed_loop", "run_scenario", "run_file"]
+__all__ = ["ExitStatus", "ScenarioResult", "Perturbation", "load_models", "build_closed_loop", "run_scenario",
+           "run_file"]
 
 CRASH_SPEED = 2.0  # m/s: a touchdown faster than this is a crash
 CHUNK = 0.05       # s: how often waypoints are checked
@@ -65,21 +70,35 @@ def _resolve(base: Path, p: str | None) -> Path | None:
     return q if q.is_absolute() else base / q
 
 
-def build_closed_loop(scn: Scenario, base_dir: str | Path = ".", *, vehicle: VehicleConfig | None = None,
-                      perturbation: Perturbation | None = None, log: bool = True) -> ClosedLoop:
-    """A :class:`ClosedLoop` set up as the scenario says (vehicle, controllers, payload, wind, noise, initial state,
-    force/torque disturbances)."""
-    base = Path(base_dir)
-    v = vehicle or load_vehicle(_resolve(base, scn.vehicle))
-    if scn.noise is not None:
-        v = v.replace(sensors=SensorConfig(scn.noise.pos, scn.noise.vel, scn.noise.att, scn.noise.rate))
+def _options(scn: Scenario) -> EngineOptions:
     c = scn.cascade
-    opts = EngineOptions(physics_hz=scn.rates.physics_hz, control_hz=scn.rates.control_hz,
+    return EngineOptions(physics_hz=scn.rates.physics_hz, control_hz=scn.rates.control_hz,
                          lateral_mode=c.lateral_mode, flat_limit=c.flat_limit, max_tilt_deg=c.max_tilt_deg,
                          tilt_time_constant=c.tilt_time_constant, flat_share=c.flat_share,
                          max_speed_h=c.max_speed_h, max_speed_up=c.max_speed_up, max_speed_down=c.max_speed_down,
                          max_accel=c.max_accel)
-    ctrl = load_cascade(_resolve(base, scn.controllers), vehicle_hash=v.hash(), dt=1.0 / opts.control_hz)
+
+
+def load_models(scn: Scenario, base_dir: str | Path = ".", *, vehicle: VehicleConfig | None = None
+                ) -> tuple[VehicleConfig, dict[str, ControllerArtifact]]:
+    """The scenario's vehicle (with its sensor noise) and its controllers, read once: everything below (the closed
+    loop, the cascade, the allocation, the model) receives them."""
+    base = Path(base_dir)
+    v = vehicle or load_vehicle(_resolve(base, scn.vehicle))
+    if scn.noise is not None:
+        v = v.replace(sensors=SensorConfig(scn.noise.pos, scn.noise.vel, scn.noise.att, scn.noise.rate))
+    ctrl = load_cascade(_resolve(base, scn.controllers), vehicle_hash=v.hash(), dt=1.0 / scn.rates.control_hz)
+    return v, ctrl
+
+
+def build_closed_loop(scn: Scenario, base_dir: str | Path = ".", *, vehicle: VehicleConfig | None = None,
+                      perturbation: Perturbation | None = None, log: bool = True,
+                      models: tuple[VehicleConfig, dict[str, ControllerArtifact]] | None = None) -> ClosedLoop:
+    """A :class:`ClosedLoop` set up as the scenario says (vehicle, controllers, payload, wind, noise, initial state,
+    force/torque disturbances). ``models``: what :func:`load_models` returned, to fly several runs of one scenario
+    without reading the files again (else they are read here)."""
+    v, ctrl = models if models is not None else load_models(scn, base_dir, vehicle=vehicle)
+    opts = _options(scn)
     yaw = math.radians(scn.initial.yaw_deg)
     if scn.initial.hover:
         y0 = hover_state(v, scn.initial.pos, yaw)
@@ -130,10 +149,11 @@ def _fail(loop: ClosedLoop, f) -> None:
 
 
 def run_scenario(scn: Scenario, base_dir: str | Path = ".", *, vehicle: VehicleConfig | None = None,
-                 perturbation: Perturbation | None = None, log: bool = True) -> ScenarioResult:
-    """Fly ``scn`` and evaluate it."""
+                 perturbation: Perturbation | None = None, log: bool = True,
+                 models: tuple[VehicleConfig, dict[str, ControllerArtifact]] | None = None) -> ScenarioResult:
+    """Fly ``scn`` and evaluate it (``models``: see :func:`build_closed_loop`)."""
     wall0 = time.perf_counter()
-    loop = build_closed_loop(scn, base_dir, vehicle=vehicle, perturbation=perturbation, log=log)
+    loop = build_closed_loop(scn, base_dir, vehicle=vehicle, perturbation=perturbation, log=log, models=models)
     loop.arm()
     # discrete events: setpoints, attitude commands, payload kicks
     events: list[tuple[float, int, object]] = []
@@ -174,7 +194,7 @@ def run_scenario(scn: Scenario, base_dir: str | Path = ".", *, vehicle: VehicleC
         if loop.diverged:
             status = ExitStatus.DIVERGED
             break
-        if loop.stats[3] > CRASH_SPEED or 1.0 - 2.0 * (loop.y[7] ** 2 + loop.y[8] ** 2) < 0.0:
+        if loop.stats[S.ST_TOUCHDOWN] > CRASH_SPEED or cos_tilt(*loop.y[6:10]) < 0.0:   # too fast, or upside down
             status = ExitStatus.CRASHED
             break
         if scn.waypoints and wp_index < len(scn.waypoints):
@@ -192,7 +212,7 @@ def run_scenario(scn: Scenario, base_dir: str | Path = ".", *, vehicle: VehicleC
     if status is None:
         if scn.waypoints and wp_index < len(scn.waypoints):
             status = ExitStatus.TIMEOUT
-        elif loop.stats[4] and loop.y[2] >= loop.p[L.P_GROUND_Z]:
+        elif loop.stats[S.ST_ON_GROUND] and loop.y[2] >= loop.p[L.P_GROUND_Z]:
             status = ExitStatus.LANDED
         else:
             status = ExitStatus.COMPLETED
@@ -202,9 +222,10 @@ def run_scenario(scn: Scenario, base_dir: str | Path = ".", *, vehicle: VehicleC
 
 
 def _metrics(scn: Scenario, loop: ClosedLoop, reached_at: list[float]) -> dict:
-    m: dict = {"t_end": loop.t, "max_touchdown_speed": float(loop.stats[3]),
-               "saturated_time": float(loop.stats[0] * loop.dt), "slack_cable_steps": int(loop.stats[2]),
-               "max_tilt_deg": math.degrees(loop.stats[1]), "waypoints_reached": len(reached_at),
+    st = loop.stats
+    m: dict = {"t_end": loop.t, "max_touchdown_speed": float(st[S.ST_TOUCHDOWN]),
+               "saturated_time": float(st[S.ST_SAT_TICKS] * loop.dt), "slack_cable_steps": int(st[S.ST_SLACK_STEPS]),
+               "max_tilt_deg": math.degrees(st[S.ST_MAX_TILT]), "waypoints_reached": len(reached_at),
                "waypoint_times": [round(t, 3) for t in reached_at]}
     if loop.log_rows == 0:
         return m

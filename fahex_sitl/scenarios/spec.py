@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..config import spec
+from ..sim.options import EngineOptions as _E
 
 __all__ = ["Scenario", "load_scenario", "AXES"]
 
@@ -29,27 +30,31 @@ AXES = ("x", "y", "z")
 
 @dataclass(frozen=True)
 class Rates:
-    physics_hz: float = spec(1000.0, unit="Hz", min=10.0, max=100000.0)
-    control_hz: float = spec(500.0, unit="Hz", min=10.0, max=100000.0)
+    physics_hz: float = spec(_E.physics_hz, unit="Hz", min=10.0, max=100000.0)
+    control_hz: float = spec(_E.control_hz, unit="Hz", min=10.0, max=100000.0)
 
     def validate(self) -> None:
-        n = self.physics_hz / self.control_hz
-        if abs(n - round(n)) > 1e-9 or round(n) < 1:
-            raise ValueError(f"control_hz: must divide physics_hz ({self.physics_hz}), got {self.control_hz}")
+        try:
+            _E(physics_hz=self.physics_hz, control_hz=self.control_hz).steps_per_tick
+        except ValueError:
+            raise ValueError(f"control_hz: must divide physics_hz ({self.physics_hz}), got {self.control_hz}") from None
 
 
 @dataclass(frozen=True)
 class CascadeSettings:
-    lateral_mode: str = spec("force_first", choices=("force_first", "paper"))
-    flat_limit: float = spec(1.0, unit="N", min=0.0)
-    tilt_time_constant: float = spec(0.5, unit="s", min=0.0, doc="low-pass on the tilt of the force-first split")
-    flat_share: float = spec(0.7, min=0.0, min_exclusive=True, max=1.0,
+    """The closed loop's cascade settings; the defaults are :class:`~fahex_sitl.sim.options.EngineOptions`'."""
+
+    lateral_mode: str = spec(_E.lateral_mode, choices=("force_first", "paper"))
+    flat_limit: float = spec(_E.flat_limit, unit="N", min=0.0)
+    tilt_time_constant: float = spec(_E.tilt_time_constant, unit="s", min=0.0,
+                                     doc="low-pass on the tilt of the force-first split")
+    flat_share: float = spec(_E.flat_share, min=0.0, min_exclusive=True, max=1.0,
                              doc="share of flat_limit the force keeps when banking (the rest: transient headroom)")
-    max_tilt_deg: float = spec(30.0, unit="deg", min=0.0, max=80.0)
-    max_speed_h: float = spec(5.0, unit="m/s", min=0.0, min_exclusive=True)
-    max_speed_up: float = spec(2.0, unit="m/s", min=0.0, min_exclusive=True)
-    max_speed_down: float = spec(1.0, unit="m/s", min=0.0, min_exclusive=True)
-    max_accel: float = spec(1.0, unit="m/s^2", min=0.0, min_exclusive=True)
+    max_tilt_deg: float = spec(_E.max_tilt_deg, unit="deg", min=0.0, max=80.0)
+    max_speed_h: float = spec(_E.max_speed_h, unit="m/s", min=0.0, min_exclusive=True)
+    max_speed_up: float = spec(_E.max_speed_up, unit="m/s", min=0.0, min_exclusive=True)
+    max_speed_down: float = spec(_E.max_speed_down, unit="m/s", min=0.0, min_exclusive=True)
+    max_accel: float = spec(_E.max_accel, unit="m/s^2", min=0.0, min_exclusive=True)
 
 
 @dataclass(frozen=True)

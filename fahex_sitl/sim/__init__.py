@@ -1,6 +1,6 @@
-"""The closed loop, apart from any SITL: the compiled tick (sensors → cascade → allocation → motors → physics) and
-:class:`ClosedLoop`, which owns its arrays. Scenarios, Monte Carlo, campaigns, the μ cross-checks, the bench and the
-SITL daemon all fly it.
+"""The closed loop, apart from any SITL: the compiled tick (sensors → cascade → allocation → motors → physics)
+and :class:`ClosedLoop`, which owns its arrays. Scenarios, Monte Carlo, campaigns, the μ cross-checks, the bench
+and the SITL daemon all fly it.
 
 ``options``  :class:`EngineOptions`, and the home of the cascade's defaults (no compiled code)
 ``layout``   named layouts of the flat arrays (statistics, faults, settings, work buffer, log columns)

@@ -1,4 +1,5 @@
-"""The compiled tick: wind → sensors (and their faults) → cascade → allocation → motors → RK4 physics, one loop.
+"""The compiled tick: wind → sensors (and their faults) → cascade → allocation → motors → RK4 physics, one
+loop.
 
 :func:`run_ticks` advances ``n`` control ticks (each ``steps_per_tick`` physics steps) without returning to Python,
 so the interpreter costs nothing per tick (docs/vehicle.md §6). It reads as ArduPilot's SIM_Aircraft: disturbances
@@ -13,6 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..allocation.wls import WlsWorkspace
 from ..control import layout as CL
 from ..control.cascade import cascade_tick
 from ..model import layout as L
@@ -52,23 +54,24 @@ def garbage_value(step: int, i: int) -> float:
 
 
 @njit(cache=True)
-def _wind(settings: np.ndarray, wind, t: float, dt: float, row: int, base: np.ndarray, gust: np.ndarray) -> None:
-    """This tick's wind (mean + gusts + turbulence, held over the tick) into ``base[6:9]``."""
-    wind_mean, turb, gusts, turb_noise, _sens, _sigma = wind
+def _wind(settings: np.ndarray, wind_mean: np.ndarray, turb: np.ndarray, gusts: np.ndarray, noise: np.ndarray,
+          t: float, dt: float, base: np.ndarray, gust: np.ndarray) -> None:
+    """This tick's wind (mean + gusts + turbulence, held over the tick) into ``base[6:9]``; ``noise``: the tick's
+    row of the turbulence noise block."""
     sigma_t = settings[S.K_TURB_SIGMA]
     if sigma_t > 0.0:
-        turbulence_update(turb, sigma_t, settings[S.K_TURB_TC], dt, turb_noise[row])
+        turbulence_update(turb, sigma_t, settings[S.K_TURB_TC], dt, noise)
     gust_sum(t, gusts, gust)
     for i in range(3):
         base[6 + i] = wind_mean[i] + turb[i] + gust[i]
 
 
 @njit(cache=True)
-def _sense(y: np.ndarray, wind, row: int, faults: np.ndarray, step: int, meas: np.ndarray,
+def _sense(y: np.ndarray, noise: np.ndarray, sigma: np.ndarray, faults: np.ndarray, step: int, meas: np.ndarray,
            held: np.ndarray) -> None:
-    """The measurement the cascade sees: the noisy state, each group as its fault says (``sim.layout.FAULT_*``)."""
-    _m, _turb, _g, _tn, sens_noise, sigma = wind
-    measure(y, sens_noise[row], sigma, meas)
+    """The measurement the cascade sees: the noisy state (``noise``: the tick's row of the sensor noise block), each
+    group as its fault says (``sim.layout.FAULT_*``)."""
+    measure(y, noise, sigma, meas)
     for grp in range(4):
         f = faults[grp]
         for i in range(3 * grp, 3 * grp + 3):
@@ -81,9 +84,10 @@ def _sense(y: np.ndarray, wind, row: int, faults: np.ndarray, step: int, meas: n
 
 
 @njit(cache=True)
-def _physics(plant, t: float, h: float, steps: int, omega: np.ndarray, d: np.ndarray, stats: np.ndarray) -> float:
+def _physics(y: np.ndarray, p: np.ndarray, base: np.ndarray, table: np.ndarray, rk_work: np.ndarray,
+             diag: np.ndarray, t: float, h: float, steps: int, omega: np.ndarray, d: np.ndarray,
+             stats: np.ndarray) -> float:
     """``steps`` RK4 steps with the rotor speed commands ``omega`` held; returns the new time."""
-    y, p, base, table, rk_work, diag = plant
     for _ in range(steps):
         _disturbance(t, table, base, d)
         rk4_step(t, y, omega, d, p, 0, h, rk_work, diag)
@@ -162,7 +166,12 @@ def run_ticks(n: int, t: float, row0: int, log: np.ndarray, log_row: int, settin
     stats : (N_STATS,) run statistics, accumulated (``sim.layout.ST_*``)
     faults : (N_FAULTS,) fault of each measurement group (``sim.layout.FAULT_*``)
     """
-    y, base, diag = plant[0], plant[2], plant[5]
+    # the ports are unpacked here, once per call: unpacking a tuple in the tick loop costs a reference count per array
+    y, p, base, table, rk_work, diag = plant
+    wind_mean, turb, gusts, turb_noise, sens_noise, sigma = wind
+    cmd, cst, thr, gui, rp, yw = ctrl
+    M, lb, ub, wv, wu, kt_eff, wset, ws_a, ws_b, ws_d, ws_r, ws_rhs, ws_p = alloc
+    ws = WlsWorkspace(ws_a, ws_b, ws_d, ws_r, ws_rhs, ws_p)
     h = settings[S.K_H]
     steps = int(settings[S.K_STEPS])
     mass, g, gamma = settings[S.K_MASS], settings[S.K_G], settings[S.K_GAMMA]
@@ -173,10 +182,11 @@ def run_ticks(n: int, t: float, row0: int, log: np.ndarray, log_row: int, settin
     omega = out[CL.O_OMEGA:CL.O_OMEGA + 6]
     dt = h * steps
     for k in range(n):
-        _wind(settings, wind, t, dt, row0 + k, base, gust)
-        _sense(y, wind, row0 + k, faults, int(round(t / h)), meas, held)
-        cascade_tick(meas, ctrl, alloc, dt, mass, g, gamma, max_iter, scratch, out)
-        t = _physics(plant, t, h, steps, omega, d, stats)
+        _wind(settings, wind_mean, turb, gusts, turb_noise[row0 + k], t, dt, base, gust)
+        _sense(y, sens_noise[row0 + k], sigma, faults, int(round(t / h)), meas, held)
+        cascade_tick(meas, cmd, cst, dt, mass, g, thr, gui, rp, yw, M, lb, ub, wv, wu, gamma, kt_eff, wset, ws,
+                     max_iter, scratch, out)
+        t = _physics(y, p, base, table, rk_work, diag, t, h, steps, omega, d, stats)
         if not _account(y, out, stats):
             return t
         if log.shape[0] > 0:

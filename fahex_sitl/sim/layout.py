@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from ..control import layout as CL
 from ..model import layout as L
-from ..model.sensors import N_MEAS
+from ..model.layout import N_MEAS
 
 # ---- run statistics (``ClosedLoop.stats``), accumulated over every call -------------------------------------------
 ST_SAT_TICKS = 0     # control ticks with a working rotor at a bound
