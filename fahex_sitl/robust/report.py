@@ -35,15 +35,16 @@ def _draws(unc, scale: float, n: int, rng: np.random.Generator, sigma: float | N
     return {"draws": n, "box": float(scale), "violations": bad, "max_real": worst_re, "min_damping": worst_z}
 
 
-def _fly(vehicle, unc, delta: np.ndarray, seconds: float = 8.0) -> dict:
-    """Fly the parameter combination δ in the nonlinear closed loop from hover, with a 0.5 s torque pulse."""
+def _fly(vehicle, arts, unc, delta: np.ndarray, seconds: float = 8.0) -> dict:
+    """Fly the parameter combination δ in the nonlinear closed loop from hover, with a 0.5 s torque pulse, with the
+    controllers ``arts`` (read once by the caller)."""
     from ..model.params import hover_state
     from ..sim.closed_loop import ClosedLoop
     from ..sim.layout import DIST_TORQUE
 
     val = unc.values(delta)
     tau = np.array([val[f"tau{i}"] for i in range(1, 7)])
-    cl = ClosedLoop(vehicle, time_constants=tau, mass_scale=val["m"] / vehicle.mass,
+    cl = ClosedLoop(vehicle, arts, time_constants=tau, mass_scale=val["m"] / vehicle.mass,
                     inertia_scale=np.array([val["Ixx"], val["Iyy"], val["Izz"]]) / np.asarray(vehicle.inertia),
                     state=hover_state(vehicle, (0.0, 0.0, -5.0)), log_capacity=int(seconds * 500) + 10)
     cl.arm()
@@ -83,6 +84,24 @@ def _run_tasks(tasks: list, workers: int | None, step=lambda name: None) -> list
             out.append(r)
             step(t[0].__name__)
     return out
+
+
+def _fly_critical(out: dict, v, arts, unc, worst, k: float, fly: bool, step) -> None:
+    """Fly 0.9 and 1.1 times the destabilising δ of the stability margin (``worst``) in the nonlinear closed loop,
+    with the analysed controllers; the figures go into ``out``."""
+    # the destabilising δ is flown only where it is a vehicle: at 1.1 × δ every parameter must stay positive
+    # (1 + k δ > 0); beyond, the LFT's inverse parameters 1/m, 1/I, 1/τ have no physical meaning
+    flyable = worst is not None and float(np.max(np.abs(1.1 * k * worst))) < 1.0
+    if fly and flyable:
+        out["flight_rs_0.9"] = _fly(v, arts, unc, 0.9 * worst)
+        step("flight at 0.9 x the critical delta")
+        out["flight_rs_1.1"] = _fly(v, arts, unc, 1.1 * worst)
+        step("flight at 1.1 x the critical delta")
+    elif fly:
+        low = 1.0 + 1.1 * float(np.min(k * worst)) if worst is not None else 0.0
+        out["flights_skipped"] = ("the destabilising parameter combination lies beyond the physical range (at 1.1 x "
+                                  f"it, a parameter is {100 * low:.0f} % of its nominal value)"
+                                  if worst is not None else "no destabilising combination found")
 
 
 def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2000, seed: int = 0,
@@ -149,19 +168,7 @@ def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2
     out["draws_unit_box"] = _draws(unc, 1.0, draws // 2, rng, PAPER["sigma"], PAPER["zeta_min"])
     step("draws in the unit box")
     out["rs_mu_infinity"] = rs.mu_inf
-    # the destabilising δ is flown only where it is a vehicle: at 1.1 × δ every parameter must stay positive
-    # (1 + k δ > 0); beyond, the LFT's inverse parameters 1/m, 1/I, 1/τ have no physical meaning
-    flyable = rs.worst_delta is not None and float(np.max(np.abs(1.1 * k * rs.worst_delta))) < 1.0
-    if fly and flyable:
-        out["flight_rs_0.9"] = _fly(v, unc, 0.9 * rs.worst_delta)
-        step("flight at 0.9 x the critical delta")
-        out["flight_rs_1.1"] = _fly(v, unc, 1.1 * rs.worst_delta)
-        step("flight at 1.1 x the critical delta")
-    elif fly:
-        low = 1.0 + 1.1 * float(np.min(k * rs.worst_delta)) if rs.worst_delta is not None else 0.0
-        out["flights_skipped"] = ("the destabilising parameter combination lies beyond the physical range (at 1.1 x "
-                                  f"it, a parameter is {100 * low:.0f} % of its nominal value)"
-                                  if rs.worst_delta is not None else "no destabilising combination found")
+    _fly_critical(out, v, arts, unc, rs.worst_delta, k, fly, step)
     out["_curves"] = {"rs_w": rs.sweep.s.imag, "rs_up": rs.sweep.upper, "rs_lo": rs.sweep.lower,
                       "md_s": md.sweep.s, "md_up": md.sweep.upper, "md_lo": md.sweep.lower,
                       "wc_w": wc.w, "wc_up": wc.upper_curve, "wc_nom": wc.nominal_curve,
