@@ -54,72 +54,6 @@ def garbage_value(step: int, i: int) -> float:
 
 
 @njit(cache=True)
-def _wind(settings: np.ndarray, wind_mean: np.ndarray, turb: np.ndarray, gusts: np.ndarray, noise: np.ndarray,
-          t: float, dt: float, base: np.ndarray, gust: np.ndarray) -> None:
-    """This tick's wind (mean + gusts + turbulence, held over the tick) into ``base[6:9]``; ``noise``: the tick's
-    row of the turbulence noise block."""
-    sigma_t = settings[S.K_TURB_SIGMA]
-    if sigma_t > 0.0:
-        turbulence_update(turb, sigma_t, settings[S.K_TURB_TC], dt, noise)
-    gust_sum(t, gusts, gust)
-    for i in range(3):
-        base[6 + i] = wind_mean[i] + turb[i] + gust[i]
-
-
-@njit(cache=True)
-def _sense(y: np.ndarray, noise: np.ndarray, sigma: np.ndarray, faults: np.ndarray, step: int, meas: np.ndarray,
-           held: np.ndarray) -> None:
-    """The measurement the cascade sees: the noisy state (``noise``: the tick's row of the sensor noise block), each
-    group as its fault says (``sim.layout.FAULT_*``)."""
-    measure(y, noise, sigma, meas)
-    for grp in range(4):
-        f = faults[grp]
-        for i in range(3 * grp, 3 * grp + 3):
-            if f == S.FAULT_OK or (f == S.FAULT_STUCK_XY and i % 3 == 2):  # only the horizontal part is stuck
-                held[i] = meas[i]
-            elif f == S.FAULT_STUCK or f == S.FAULT_STUCK_XY:
-                meas[i] = held[i]
-            else:
-                meas[i] = garbage_value(step, i)
-
-
-@njit(cache=True)
-def _physics(y: np.ndarray, p: np.ndarray, base: np.ndarray, table: np.ndarray, rk_work: np.ndarray,
-             diag: np.ndarray, t: float, h: float, steps: int, omega: np.ndarray, d: np.ndarray,
-             stats: np.ndarray) -> float:
-    """``steps`` RK4 steps with the rotor speed commands ``omega`` held; returns the new time."""
-    for _ in range(steps):
-        _disturbance(t, table, base, d)
-        rk4_step(t, y, omega, d, p, 0, h, rk_work, diag)
-        t += h
-        if diag[0] < 0.0 and p[L.P_PAY_ON] != 0.0:
-            stats[S.ST_SLACK_STEPS] += 1.0
-        if diag[1] > stats[S.ST_TOUCHDOWN]:
-            stats[S.ST_TOUCHDOWN] = diag[1]
-    stats[S.ST_ON_GROUND] = diag[2]
-    return t
-
-
-@njit(cache=True)
-def _account(y: np.ndarray, out: np.ndarray, stats: np.ndarray) -> bool:
-    """Saturation and tilt statistics of the tick; False (and the diverged flag set) for a non-finite or runaway
-    state."""
-    if out[CL.O_N_SAT] > 0.0:
-        stats[S.ST_SAT_TICKS] += 1.0
-    tilt = tilt_angle(y[6], y[7], y[8], y[9])
-    if tilt > stats[S.ST_MAX_TILT]:
-        stats[S.ST_MAX_TILT] = tilt
-    ok = True
-    for i in range(L.N_STATE):
-        if not math.isfinite(y[i]):
-            ok = False
-    if not ok or abs(y[0]) > 1e6 or abs(y[1]) > 1e6 or abs(y[2]) > 1e6:
-        stats[S.ST_DIVERGED] = 1.0
-        return False
-    return True
-
-
-@njit(cache=True)
 def _log_row(r: np.ndarray, t: float, y: np.ndarray, out: np.ndarray, diag: np.ndarray, d: np.ndarray,
              base: np.ndarray, meas: np.ndarray) -> None:
     """One row of the per-tick log, in the order of :data:`fahex_sitl.sim.layout.LOG_COLUMNS`."""
@@ -149,6 +83,9 @@ def _log_row(r: np.ndarray, t: float, y: np.ndarray, out: np.ndarray, diag: np.n
         r[51 + N_MEAS + i] = out[CL.O_GUID + i]
 
 
+# The tick loop stays one body: the wind, sensor, physics and statistics steps written as separate njit functions cost
+# 4.5 % more CPU (measured on a 60 s flight, interleaved with this version; numba counts a reference for each array
+# argument of a call).
 @njit(cache=True)
 def run_ticks(n: int, t: float, row0: int, log: np.ndarray, log_row: int, settings: np.ndarray, plant, wind, ctrl,
               alloc, work: np.ndarray, stats: np.ndarray, faults: np.ndarray) -> float:
@@ -181,13 +118,48 @@ def run_ticks(n: int, t: float, row0: int, log: np.ndarray, log_row: int, settin
     gust, scratch = work[_W_GUST:_W_GUST + 3], work[_W_CASCADE:_W_CASCADE + S.N_CASCADE_SCRATCH]
     omega = out[CL.O_OMEGA:CL.O_OMEGA + 6]
     dt = h * steps
+    turb_sigma, turb_tc = settings[S.K_TURB_SIGMA], settings[S.K_TURB_TC]
     for k in range(n):
-        _wind(settings, wind_mean, turb, gusts, turb_noise[row0 + k], t, dt, base, gust)
-        _sense(y, sens_noise[row0 + k], sigma, faults, int(round(t / h)), meas, held)
+        # wind: mean + gusts + turbulence, held over the tick
+        if turb_sigma > 0.0:
+            turbulence_update(turb, turb_sigma, turb_tc, dt, turb_noise[row0 + k])
+        gust_sum(t, gusts, gust)
+        for i in range(3):
+            base[6 + i] = wind_mean[i] + turb[i] + gust[i]
+        # the measurement the cascade sees: each group as its fault says
+        measure(y, sens_noise[row0 + k], sigma, meas)
+        for grp in range(S.N_FAULTS):
+            f = faults[grp]
+            for i in range(3 * grp, 3 * grp + 3):
+                if f == S.FAULT_OK or (f == S.FAULT_STUCK_XY and i % 3 == 2):   # STUCK_XY: z stays healthy
+                    held[i] = meas[i]
+                elif f == S.FAULT_STUCK or f == S.FAULT_STUCK_XY:
+                    meas[i] = held[i]
+                else:
+                    meas[i] = garbage_value(int(round(t / h)), i)
         cascade_tick(meas, cmd, cst, dt, mass, g, thr, gui, rp, yw, M, lb, ub, wv, wu, gamma, kt_eff, wset, ws,
                      max_iter, scratch, out)
-        t = _physics(y, p, base, table, rk_work, diag, t, h, steps, omega, d, stats)
-        if not _account(y, out, stats):
+        # physics, with the rotor speed commands held over the tick
+        for _ in range(steps):
+            _disturbance(t, table, base, d)
+            rk4_step(t, y, omega, d, p, 0, h, rk_work, diag)
+            t += h
+            if diag[0] < 0.0 and p[L.P_PAY_ON] != 0.0:
+                stats[S.ST_SLACK_STEPS] += 1.0
+            if diag[1] > stats[S.ST_TOUCHDOWN]:
+                stats[S.ST_TOUCHDOWN] = diag[1]
+        stats[S.ST_ON_GROUND] = diag[2]
+        if out[CL.O_N_SAT] > 0.0:
+            stats[S.ST_SAT_TICKS] += 1.0
+        tilt = tilt_angle(y[6], y[7], y[8], y[9])
+        if tilt > stats[S.ST_MAX_TILT]:
+            stats[S.ST_MAX_TILT] = tilt
+        ok = True
+        for i in range(L.N_STATE):
+            if not math.isfinite(y[i]):
+                ok = False
+        if not ok or abs(y[0]) > 1e6 or abs(y[1]) > 1e6 or abs(y[2]) > 1e6:   # non-finite, or beyond 1000 km
+            stats[S.ST_DIVERGED] = 1.0
             return t
         if log.shape[0] > 0:
             _log_row(log[log_row + k], t, y, out, diag, d, base, meas)
