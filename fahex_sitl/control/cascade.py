@@ -224,8 +224,7 @@ def _direct_force(direct: int, meas: np.ndarray, cmd: np.ndarray, cst: np.ndarra
         cst[_S_REF_POS + 2] = meas[2]
         cst[_S_REF_VEL + 2] = meas[5]
 
-#: Floats of the cascade's scratch array (its slices are named where :func:`cascade_tick` takes them).
-N_SCRATCH = 64
+N_SCRATCH = CL.N_SCRATCH   # floats of the cascade's scratch array (its slots: control.layout.X_*)
 
 
 @njit(cache=True, inline="always")
@@ -408,23 +407,27 @@ def _allocate(M: np.ndarray, lb: np.ndarray, ub: np.ndarray, wv: np.ndarray, wu:
 def _advance_states(thr: np.ndarray, gui: np.ndarray, rp: np.ndarray, yw: np.ndarray, cst: np.ndarray, direct: int,
                     hold_guidance: bool, fz_hover: float, ach: np.ndarray, scratch: np.ndarray) -> None:
     """Controller state updates, with observer-form anti-windup on what the allocation really achieved."""
-    e, u, us, tmp = scratch[0:4], scratch[4:8], scratch[8:12], scratch[12:24]
+    e, u = scratch[CL.X_THR_E:CL.X_THR_E + 4], scratch[CL.X_THR_U:CL.X_THR_U + 4]
+    us, tmp = scratch[CL.X_THR_US:CL.X_THR_US + 4], scratch[CL.X_TMP:CL.X_TMP + 12]
     lo, hi = ss_limits(thr, 0)
     us[0] = _clip(ach[2] - fz_hover, lo, hi)
     if (direct & 2) == 0:
         ss_advance(thr, cst, _S_X + CL.LOOP_THRUST * _MAXO, e, u, us, tmp)
     if not hold_guidance:
-        ss_advance(gui, cst, _S_X + CL.LOOP_GUIDANCE * _MAXO, scratch[36:40], scratch[40:44], scratch[44:48], tmp)
-    ur_s = scratch[58:60]
+        ss_advance(gui, cst, _S_X + CL.LOOP_GUIDANCE * _MAXO, scratch[CL.X_GUI_E:CL.X_GUI_E + 4],
+                   scratch[CL.X_GUI_U:CL.X_GUI_U + 4], scratch[CL.X_GUI_US:CL.X_GUI_US + 4], tmp)
+    ur_s = scratch[CL.X_RP_US:CL.X_RP_US + 2]
     lo0, hi0 = ss_limits(rp, 0)
     lo1, hi1 = ss_limits(rp, 1)
     ur_s[0] = _clip(ach[3], lo0, hi0)
     ur_s[1] = _clip(ach[4], lo1, hi1)
-    ss_advance(rp, cst, _S_X + CL.LOOP_ROLLPITCH * _MAXO, scratch[48:52], scratch[52:54], ur_s, tmp)
-    uy_s = scratch[60:61]
+    ss_advance(rp, cst, _S_X + CL.LOOP_ROLLPITCH * _MAXO, scratch[CL.X_RP_E:CL.X_RP_E + 4],
+               scratch[CL.X_RP_U:CL.X_RP_U + 2], ur_s, tmp)
+    uy_s = scratch[CL.X_YAW_US:CL.X_YAW_US + 1]
     lo2, hi2 = ss_limits(yw, 0)
     uy_s[0] = _clip(ach[5], lo2, hi2)
-    ss_advance(yw, cst, _S_X + CL.LOOP_YAW * _MAXO, scratch[54:56], scratch[56:57], uy_s, tmp)
+    ss_advance(yw, cst, _S_X + CL.LOOP_YAW * _MAXO, scratch[CL.X_YAW_E:CL.X_YAW_E + 2],
+               scratch[CL.X_YAW_U:CL.X_YAW_U + 1], uy_s, tmp)
 
 
 @njit(cache=True)
@@ -458,16 +461,16 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
         _disarmed(meas, f, wset, out)
         return
     reference_update(cmd, cst, dt)
-    dfz = _thrust(thr, cst, meas, scratch[0:4], scratch[4:8])
+    dfz = _thrust(thr, cst, meas, scratch[CL.X_THR_E:CL.X_THR_E + 4], scratch[CL.X_THR_U:CL.X_THR_U + 4])
     fz_hover = hover_thrust(mass, g, meas[6], meas[7])
-    ug, ugs = scratch[40:44], scratch[44:48]
-    _guidance(gui, cst, meas, scratch[36:40], ug, ugs, out)
+    ug, ugs = scratch[CL.X_GUI_U:CL.X_GUI_U + 4], scratch[CL.X_GUI_US:CL.X_GUI_US + 4]
+    _guidance(gui, cst, meas, scratch[CL.X_GUI_E:CL.X_GUI_E + 4], ug, ugs, out)
     fx, fy, phi_c, theta_c, hold_guidance = _lateral(cmd, cst, ug, ugs, mass, g, dt)
     out[CL.O_ATT_REF], out[CL.O_ATT_REF + 1] = phi_c, theta_c
-    ur, uy = scratch[52:54], scratch[56:57]
-    _attitude(rp, cst, meas, phi_c, theta_c, scratch[48:52], ur)
-    _yaw(yw, cst, meas, scratch[54:56], uy)
-    v = scratch[24:30]
+    ur, uy = scratch[CL.X_RP_U:CL.X_RP_U + 2], scratch[CL.X_YAW_U:CL.X_YAW_U + 1]
+    _attitude(rp, cst, meas, phi_c, theta_c, scratch[CL.X_RP_E:CL.X_RP_E + 4], ur)
+    _yaw(yw, cst, meas, scratch[CL.X_YAW_E:CL.X_YAW_E + 2], uy)
+    v = scratch[CL.X_WRENCH:CL.X_WRENCH + 6]
     lo0, hi0 = ss_limits(rp, 0)
     lo1, hi1 = ss_limits(rp, 1)
     lo2, hi2 = ss_limits(yw, 0)
@@ -477,7 +480,7 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
     if direct != 0:
         _direct_force(direct, meas, cmd, cst, v)
         hold_guidance = hold_guidance or (direct & 1) != 0
-    ach = scratch[30:36]
+    ach = scratch[CL.X_ACH:CL.X_ACH + 6]
     _allocate(M, lb, ub, wv, wu, gamma, kt_eff, wset, ws, max_iter, v, f, ach, out)
     out[CL.O_REF_POS], out[CL.O_REF_POS + 1], out[CL.O_REF_POS + 2] = (cst[_S_REF_POS], cst[_S_REF_POS + 1],
                                                                      cst[_S_REF_POS + 2])

@@ -54,3 +54,21 @@ O_N_SAT = 30         # working rotors at a bound (a failed rotor is not counted)
 O_ITER = 31          # allocation iterations
 O_GUID = 32          # 32..35 raw guidance outputs Fx, Fy, phi, theta
 N_OUT = 36
+
+# ---- the cascade's scratch array (per-tick work, nothing kept between ticks) -----------------------------------------
+X_THR_E = 0          # 0..1 thrust loop inputs (2 used of 4)
+X_THR_U = 4          # thrust loop output
+X_THR_US = 8         # thrust output as applied (anti-windup)
+X_TMP = 12           # 12..23 controller state update
+X_WRENCH = 24        # 24..29 demanded body wrench
+X_ACH = 30           # 30..35 achieved body wrench
+X_GUI_E = 36         # 36..39 guidance inputs (heading frame)
+X_GUI_U = 40         # 40..43 raw guidance outputs
+X_GUI_US = 44        # 44..47 guidance outputs as applied
+X_RP_E = 48          # 48..51 roll/pitch loop inputs
+X_RP_U = 52          # 52..53 roll/pitch torques (raw)
+X_YAW_E = 54         # 54..55 yaw loop inputs
+X_YAW_U = 56         # yaw torque (raw)
+X_RP_US = 58         # 58..59 roll/pitch torques as applied
+X_YAW_US = 60        # yaw torque as applied
+N_SCRATCH = 64

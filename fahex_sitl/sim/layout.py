@@ -46,8 +46,8 @@ W_HELD = W_MEAS + N_MEAS     # last healthy measurement (what a stuck group repe
 W_OUT = W_HELD + N_MEAS      # cascade outputs (``control.layout.O_*``)
 W_DIST = W_OUT + CL.N_OUT    # disturbance + wind vector of the physics step (``model.layout.N_DIST``)
 W_GUST = W_DIST + L.N_DIST   # gust velocity of the tick (NED, m/s)
-W_CASCADE = W_GUST + 3       # the cascade's scratch (``control.cascade.N_SCRATCH``)
-N_CASCADE_SCRATCH = 64
+W_CASCADE = W_GUST + 3       # the cascade's scratch (``control.layout.X_*``)
+N_CASCADE_SCRATCH = CL.N_SCRATCH
 N_WORK = W_CASCADE + N_CASCADE_SCRATCH
 
 # ---- per-tick log (one row per control tick) -----------------------------------------------------------------------
