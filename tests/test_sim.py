@@ -26,13 +26,15 @@ MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 V = default_vehicle()
 
 
-def _probe(code: str) -> list[str]:
-    """The ``fahex_sitl.sitl`` modules and numba, if loaded, after running ``code`` in a fresh interpreter."""
+def _probe(code: str) -> set[str]:
+    """The ``fahex_sitl.sitl`` modules, the artifact loader and numba, those loaded after running ``code`` in a fresh
+    interpreter."""
     probe = (f"import sys\n{code}\n"
-             "print([m for m in sys.modules if m.startswith('fahex_sitl.sitl') or m == 'numba'])")
+             "print([m for m in sys.modules if m.startswith('fahex_sitl.sitl') or m in "
+             "('numba', 'fahex_sitl.control.artifact')])")
     r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr
-    return eval(r.stdout.strip().splitlines()[-1])
+    return set(eval(r.stdout.strip().splitlines()[-1]))
 
 
 def test_a_scenario_reads_its_controllers_once_and_a_monte_carlo_chunk_once(monkeypatch):
@@ -57,11 +59,13 @@ def test_a_scenario_reads_its_controllers_once_and_a_monte_carlo_chunk_once(monk
 
 
 def test_the_closed_loop_and_the_scenarios_do_not_load_the_sitl_and_the_options_load_no_numba():
-    assert _probe("import fahex_sitl.sim.options, fahex_sitl.scenarios.spec, fahex_sitl.sim.layout") == []
+    assert _probe("import fahex_sitl.sim.options, fahex_sitl.scenarios.spec, fahex_sitl.sim.layout") == set()
+    # the closed loop reads no artifact itself: the shipped ones only when it is given none
+    assert _probe("import fahex_sitl.sim.closed_loop") == {"numba"}
     loaded = _probe("from fahex_sitl.scenarios import runner, montecarlo\nfrom fahex_sitl.robust import report\n"
                     "from fahex_sitl.sim import ClosedLoop\nfrom fahex_sitl.model.vehicle import default_vehicle\n"
                     "ClosedLoop(default_vehicle()).advance(0.01)")
-    assert loaded == ["numba"]
+    assert loaded == {"numba", "fahex_sitl.control.artifact"}
 
 
 def test_each_default_has_one_home():

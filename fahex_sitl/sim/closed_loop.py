@@ -5,12 +5,12 @@ runner and the SITL daemon drive: set commands, ``advance(seconds)``, read the s
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..allocation.wls import apply_rotor_health, make_workspace, priority_weights
 from ..control import layout as CL
-from ..control.artifact import ControllerArtifact
 from ..control.cascade import pack_controller
 from ..model import layout as L
 from ..model.dynamics import new_workspace
@@ -23,6 +23,9 @@ from . import layout as S
 from .kernel import run_ticks
 from .options import EngineOptions
 from .ports import AllocationPorts, ControlPorts, PlantPorts, WindPorts
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..control.artifact import ControllerArtifact
 
 __all__ = ["ClosedLoop", "shipped_controllers"]
 
