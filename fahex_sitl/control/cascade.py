@@ -227,7 +227,7 @@ def _direct_force(direct: int, meas: np.ndarray, cmd: np.ndarray, cst: np.ndarra
 N_SCRATCH = CL.N_SCRATCH   # floats of the cascade's scratch array (its slots: control.layout.X_*)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _reset(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray) -> None:
     """Snap the reference to the measured state and clear the controller and tilt memory (disarmed, or asked)."""
     for i in range(3):
@@ -241,7 +241,7 @@ def _reset(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray) -> None:
     cmd[_C_RESET_REF] = 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _disarmed(meas: np.ndarray, f: np.ndarray, wset: np.ndarray, out: np.ndarray) -> None:
     """Motors stopped: zero outputs and warm start; the reported reference is the measured state."""
     for i in range(CL.N_OUT):
@@ -253,23 +253,23 @@ def _disarmed(meas: np.ndarray, f: np.ndarray, wset: np.ndarray, out: np.ndarray
     out[CL.O_REF_YAW] = meas[8]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _clip(u: float, lo: float, hi: float) -> float:
     return min(max(u, lo), hi)
 
 
-@njit(cache=True, inline="always")
-def _thrust(thr: np.ndarray, cst: np.ndarray, meas: np.ndarray, e: np.ndarray, u: np.ndarray) -> float:
+@njit(cache=True)
+def _thrust(thr: np.ndarray, cst: np.ndarray, meas: np.ndarray, e: np.ndarray, u: np.ndarray, lo_t: float,
+            hi_t: float) -> float:
     """Thrust loop (Eq. 13): ``[z_ref − z, v_z − v_z,ref] → δF_z`` (clipped to the controller's limits)."""
     x_thr = _S_X + CL.LOOP_THRUST * _MAXO
     e[0] = cst[_S_REF_POS + 2] - meas[2]
     e[1] = meas[5] - cst[_S_REF_VEL + 2]
     ss_output(thr, cst, x_thr, e, u)
-    lo_t, hi_t = ss_limits(thr, 0)
     return _clip(u[0], lo_t, hi_t)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def hover_thrust(mass: float, g: float, roll: float, pitch: float) -> float:
     """Tilt-compensated hover thrust ``−m g / (cos φ cos θ)`` (body z, N), compensating at most 60° of tilt."""
     cc = math.cos(roll) * math.cos(pitch)
@@ -277,7 +277,7 @@ def hover_thrust(mass: float, g: float, roll: float, pitch: float) -> float:
     return -mass * g / cc
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _guidance(gui: np.ndarray, cst: np.ndarray, meas: np.ndarray, eg: np.ndarray, ug: np.ndarray, ugs: np.ndarray,
               out: np.ndarray) -> None:
     """Guidance loop (Eq. 14) in the heading frame: position and velocity errors rotated by −ψ → raw outputs ``ug``
@@ -298,7 +298,7 @@ def _guidance(gui: np.ndarray, cst: np.ndarray, meas: np.ndarray, eg: np.ndarray
         out[CL.O_GUID + i] = ug[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _limit_norm(fx: float, fy: float, limit: float) -> tuple[float, float]:
     """``(f_x, f_y)`` scaled down to the norm ``limit`` if longer."""
     fn = math.sqrt(fx * fx + fy * fy)
@@ -308,7 +308,7 @@ def _limit_norm(fx: float, fy: float, limit: float) -> tuple[float, float]:
     return fx, fy
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _banking_tilt(cmd: np.ndarray, cst: np.ndarray, ax: float, ay: float, mass: float, g: float,
                   dt: float) -> tuple[float, float]:
     """Force-first split: the (low-passed) roll and pitch that carry what the lateral force cannot.
@@ -335,7 +335,7 @@ def _banking_tilt(cmd: np.ndarray, cst: np.ndarray, ax: float, ay: float, mass: 
     return cst[_S_TILT], cst[_S_TILT + 1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _lateral(cmd: np.ndarray, cst: np.ndarray, ug: np.ndarray, ugs: np.ndarray, mass: float, g: float,
              dt: float) -> tuple[float, float, float, float, bool]:
     """The lateral split: ``(F_x, F_y, φ_ref, θ_ref, hold_guidance)``.
@@ -364,7 +364,7 @@ def _lateral(cmd: np.ndarray, cst: np.ndarray, ug: np.ndarray, ugs: np.ndarray, 
     return fx, fy, phi_c, theta_c, abs(dax) + abs(day) > 1e-9
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _attitude(rp: np.ndarray, cst: np.ndarray, meas: np.ndarray, phi_c: float, theta_c: float, er: np.ndarray,
               ur: np.ndarray) -> None:
     """Roll/pitch loop (Eq. 15): ``[φ_ref − φ, θ_ref − θ, p, q] → (τ_x, τ_y)`` (raw)."""
@@ -375,7 +375,7 @@ def _attitude(rp: np.ndarray, cst: np.ndarray, meas: np.ndarray, phi_c: float, t
     ss_output(rp, cst, _S_X + CL.LOOP_ROLLPITCH * _MAXO, er, ur)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _yaw(yw: np.ndarray, cst: np.ndarray, meas: np.ndarray, ey: np.ndarray, uy: np.ndarray) -> None:
     """Yaw loop: ``[wrap(ψ_ref − ψ), r] → τ_z`` (raw)."""
     ey[0] = wrap_pi(cst[_S_REF_YAW] - meas[8])
@@ -383,7 +383,7 @@ def _yaw(yw: np.ndarray, cst: np.ndarray, meas: np.ndarray, ey: np.ndarray, uy: 
     ss_output(yw, cst, _S_X + CL.LOOP_YAW * _MAXO, ey, uy)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _allocate(M: np.ndarray, lb: np.ndarray, ub: np.ndarray, wv: np.ndarray, wu: np.ndarray, gamma: float,
               kt_eff: np.ndarray, wset: np.ndarray, ws, max_iter: int, v: np.ndarray, f: np.ndarray, ach: np.ndarray,
               out: np.ndarray) -> None:
@@ -403,28 +403,26 @@ def _allocate(M: np.ndarray, lb: np.ndarray, ub: np.ndarray, wv: np.ndarray, wu:
     out[CL.O_ITER] = it
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _advance_states(thr: np.ndarray, gui: np.ndarray, rp: np.ndarray, yw: np.ndarray, cst: np.ndarray, direct: int,
-                    hold_guidance: bool, fz_hover: float, ach: np.ndarray, scratch: np.ndarray) -> None:
-    """Controller state updates, with observer-form anti-windup on what the allocation really achieved."""
+                    hold_guidance: bool, fz_hover: float, ach: np.ndarray, scratch: np.ndarray, lo_t: float,
+                    hi_t: float, lo0: float, hi0: float, lo1: float, hi1: float, lo2: float, hi2: float) -> None:
+    """Controller state updates, with observer-form anti-windup on what the allocation really achieved (clipped to
+    the output limits of each controller: thrust ``lo_t..hi_t``, roll/pitch ``lo0..hi1``, yaw ``lo2..hi2``)."""
     e, u = scratch[CL.X_THR_E:CL.X_THR_E + 4], scratch[CL.X_THR_U:CL.X_THR_U + 4]
     us, tmp = scratch[CL.X_THR_US:CL.X_THR_US + 4], scratch[CL.X_TMP:CL.X_TMP + 12]
-    lo, hi = ss_limits(thr, 0)
-    us[0] = _clip(ach[2] - fz_hover, lo, hi)
+    us[0] = _clip(ach[2] - fz_hover, lo_t, hi_t)
     if (direct & 2) == 0:
         ss_advance(thr, cst, _S_X + CL.LOOP_THRUST * _MAXO, e, u, us, tmp)
     if not hold_guidance:
         ss_advance(gui, cst, _S_X + CL.LOOP_GUIDANCE * _MAXO, scratch[CL.X_GUI_E:CL.X_GUI_E + 4],
                    scratch[CL.X_GUI_U:CL.X_GUI_U + 4], scratch[CL.X_GUI_US:CL.X_GUI_US + 4], tmp)
     ur_s = scratch[CL.X_RP_US:CL.X_RP_US + 2]
-    lo0, hi0 = ss_limits(rp, 0)
-    lo1, hi1 = ss_limits(rp, 1)
     ur_s[0] = _clip(ach[3], lo0, hi0)
     ur_s[1] = _clip(ach[4], lo1, hi1)
     ss_advance(rp, cst, _S_X + CL.LOOP_ROLLPITCH * _MAXO, scratch[CL.X_RP_E:CL.X_RP_E + 4],
                scratch[CL.X_RP_U:CL.X_RP_U + 2], ur_s, tmp)
     uy_s = scratch[CL.X_YAW_US:CL.X_YAW_US + 1]
-    lo2, hi2 = ss_limits(yw, 0)
     uy_s[0] = _clip(ach[5], lo2, hi2)
     ss_advance(yw, cst, _S_X + CL.LOOP_YAW * _MAXO, scratch[CL.X_YAW_E:CL.X_YAW_E + 2],
                scratch[CL.X_YAW_U:CL.X_YAW_U + 1], uy_s, tmp)
@@ -443,7 +441,7 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
     ----------
     The arguments are the fields of :class:`fahex_sitl.sim.ports.ControlPorts` and
     :class:`~fahex_sitl.sim.ports.AllocationPorts`, one by one: a tuple unpacked on every tick costs a reference
-    count per array, about as much as a control tick's arithmetic.
+    count per array (a few per cent of the tick's CPU time, measured).
 
     meas : (12,) measured [pos NED, vel NED, roll, pitch, yaw, p, q, r]
     cmd, cst : command vector and cascade memory (``fahex_sitl.control.layout.C_*``, ``S_*``)
@@ -461,7 +459,11 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
         _disarmed(meas, f, wset, out)
         return
     reference_update(cmd, cst, dt)
-    dfz = _thrust(thr, cst, meas, scratch[CL.X_THR_E:CL.X_THR_E + 4], scratch[CL.X_THR_U:CL.X_THR_U + 4])
+    lo_t, hi_t = ss_limits(thr, 0)
+    lo0, hi0 = ss_limits(rp, 0)
+    lo1, hi1 = ss_limits(rp, 1)
+    lo2, hi2 = ss_limits(yw, 0)
+    dfz = _thrust(thr, cst, meas, scratch[CL.X_THR_E:CL.X_THR_E + 4], scratch[CL.X_THR_U:CL.X_THR_U + 4], lo_t, hi_t)
     fz_hover = hover_thrust(mass, g, meas[6], meas[7])
     ug, ugs = scratch[CL.X_GUI_U:CL.X_GUI_U + 4], scratch[CL.X_GUI_US:CL.X_GUI_US + 4]
     _guidance(gui, cst, meas, scratch[CL.X_GUI_E:CL.X_GUI_E + 4], ug, ugs, out)
@@ -471,9 +473,6 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
     _attitude(rp, cst, meas, phi_c, theta_c, scratch[CL.X_RP_E:CL.X_RP_E + 4], ur)
     _yaw(yw, cst, meas, scratch[CL.X_YAW_E:CL.X_YAW_E + 2], uy)
     v = scratch[CL.X_WRENCH:CL.X_WRENCH + 6]
-    lo0, hi0 = ss_limits(rp, 0)
-    lo1, hi1 = ss_limits(rp, 1)
-    lo2, hi2 = ss_limits(yw, 0)
     v[0], v[1], v[2] = fx, fy, fz_hover + dfz
     v[3], v[4], v[5] = _clip(ur[0], lo0, hi0), _clip(ur[1], lo1, hi1), _clip(uy[0], lo2, hi2)
     direct = int(cmd[_C_DIRECT])
@@ -485,4 +484,5 @@ def cascade_tick(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray, dt: float, 
     out[CL.O_REF_POS], out[CL.O_REF_POS + 1], out[CL.O_REF_POS + 2] = (cst[_S_REF_POS], cst[_S_REF_POS + 1],
                                                                      cst[_S_REF_POS + 2])
     out[CL.O_REF_YAW] = cst[_S_REF_YAW]
-    _advance_states(thr, gui, rp, yw, cst, direct, hold_guidance, fz_hover, ach, scratch)
+    _advance_states(thr, gui, rp, yw, cst, direct, hold_guidance, fz_hover, ach, scratch, lo_t, hi_t, lo0, hi0, lo1,
+                    hi1, lo2, hi2)
