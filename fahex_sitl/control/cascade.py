@@ -226,8 +226,12 @@ def _direct_force(direct: int, meas: np.ndarray, cmd: np.ndarray, cst: np.ndarra
 
 N_SCRATCH = CL.N_SCRATCH   # floats of the cascade's scratch array (its slots: control.layout.X_*)
 
+# The steps of a tick below are inlined into cascade_tick at numba's IR level (inline="always"): as separate compiled
+# functions they cost about 10 % more CPU per tick (measured against the single-body tick; numba counts a reference
+# for each array argument of a call).
 
-@njit(cache=True)
+
+@njit(cache=True, inline="always")
 def _reset(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray) -> None:
     """Snap the reference to the measured state and clear the controller and tilt memory (disarmed, or asked)."""
     for i in range(3):
@@ -241,7 +245,7 @@ def _reset(meas: np.ndarray, cmd: np.ndarray, cst: np.ndarray) -> None:
     cmd[_C_RESET_REF] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _disarmed(meas: np.ndarray, f: np.ndarray, wset: np.ndarray, out: np.ndarray) -> None:
     """Motors stopped: zero outputs and warm start; the reported reference is the measured state."""
     for i in range(CL.N_OUT):
@@ -253,12 +257,12 @@ def _disarmed(meas: np.ndarray, f: np.ndarray, wset: np.ndarray, out: np.ndarray
     out[CL.O_REF_YAW] = meas[8]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clip(u: float, lo: float, hi: float) -> float:
     return min(max(u, lo), hi)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _thrust(thr: np.ndarray, cst: np.ndarray, meas: np.ndarray, e: np.ndarray, u: np.ndarray, lo_t: float,
             hi_t: float) -> float:
     """Thrust loop (Eq. 13): ``[z_ref − z, v_z − v_z,ref] → δF_z`` (clipped to the controller's limits)."""
@@ -269,7 +273,7 @@ def _thrust(thr: np.ndarray, cst: np.ndarray, meas: np.ndarray, e: np.ndarray, u
     return _clip(u[0], lo_t, hi_t)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def hover_thrust(mass: float, g: float, roll: float, pitch: float) -> float:
     """Tilt-compensated hover thrust ``−m g / (cos φ cos θ)`` (body z, N), compensating at most 60° of tilt."""
     cc = math.cos(roll) * math.cos(pitch)
@@ -277,7 +281,7 @@ def hover_thrust(mass: float, g: float, roll: float, pitch: float) -> float:
     return -mass * g / cc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _guidance(gui: np.ndarray, cst: np.ndarray, meas: np.ndarray, eg: np.ndarray, ug: np.ndarray, ugs: np.ndarray,
               out: np.ndarray) -> None:
     """Guidance loop (Eq. 14) in the heading frame: position and velocity errors rotated by −ψ → raw outputs ``ug``
@@ -298,7 +302,7 @@ def _guidance(gui: np.ndarray, cst: np.ndarray, meas: np.ndarray, eg: np.ndarray
         out[CL.O_GUID + i] = ug[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _limit_norm(fx: float, fy: float, limit: float) -> tuple[float, float]:
     """``(f_x, f_y)`` scaled down to the norm ``limit`` if longer."""
     fn = math.sqrt(fx * fx + fy * fy)
@@ -308,7 +312,7 @@ def _limit_norm(fx: float, fy: float, limit: float) -> tuple[float, float]:
     return fx, fy
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _banking_tilt(cmd: np.ndarray, cst: np.ndarray, ax: float, ay: float, mass: float, g: float,
                   dt: float) -> tuple[float, float]:
     """Force-first split: the (low-passed) roll and pitch that carry what the lateral force cannot.
@@ -335,7 +339,7 @@ def _banking_tilt(cmd: np.ndarray, cst: np.ndarray, ax: float, ay: float, mass: 
     return cst[_S_TILT], cst[_S_TILT + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _lateral(cmd: np.ndarray, cst: np.ndarray, ug: np.ndarray, ugs: np.ndarray, mass: float, g: float,
              dt: float) -> tuple[float, float, float, float, bool]:
     """The lateral split: ``(F_x, F_y, φ_ref, θ_ref, hold_guidance)``.
@@ -364,7 +368,7 @@ def _lateral(cmd: np.ndarray, cst: np.ndarray, ug: np.ndarray, ugs: np.ndarray, 
     return fx, fy, phi_c, theta_c, abs(dax) + abs(day) > 1e-9
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _attitude(rp: np.ndarray, cst: np.ndarray, meas: np.ndarray, phi_c: float, theta_c: float, er: np.ndarray,
               ur: np.ndarray) -> None:
     """Roll/pitch loop (Eq. 15): ``[φ_ref − φ, θ_ref − θ, p, q] → (τ_x, τ_y)`` (raw)."""
@@ -375,7 +379,7 @@ def _attitude(rp: np.ndarray, cst: np.ndarray, meas: np.ndarray, phi_c: float, t
     ss_output(rp, cst, _S_X + CL.LOOP_ROLLPITCH * _MAXO, er, ur)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _yaw(yw: np.ndarray, cst: np.ndarray, meas: np.ndarray, ey: np.ndarray, uy: np.ndarray) -> None:
     """Yaw loop: ``[wrap(ψ_ref − ψ), r] → τ_z`` (raw)."""
     ey[0] = wrap_pi(cst[_S_REF_YAW] - meas[8])
@@ -383,7 +387,7 @@ def _yaw(yw: np.ndarray, cst: np.ndarray, meas: np.ndarray, ey: np.ndarray, uy: 
     ss_output(yw, cst, _S_X + CL.LOOP_YAW * _MAXO, ey, uy)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _allocate(M: np.ndarray, lb: np.ndarray, ub: np.ndarray, wv: np.ndarray, wu: np.ndarray, gamma: float,
               kt_eff: np.ndarray, wset: np.ndarray, ws, max_iter: int, v: np.ndarray, f: np.ndarray, ach: np.ndarray,
               out: np.ndarray) -> None:
@@ -403,7 +407,7 @@ def _allocate(M: np.ndarray, lb: np.ndarray, ub: np.ndarray, wv: np.ndarray, wu:
     out[CL.O_ITER] = it
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _advance_states(thr: np.ndarray, gui: np.ndarray, rp: np.ndarray, yw: np.ndarray, cst: np.ndarray, direct: int,
                     hold_guidance: bool, fz_hover: float, ach: np.ndarray, scratch: np.ndarray, lo_t: float,
                     hi_t: float, lo0: float, hi0: float, lo1: float, hi1: float, lo2: float, hi2: float) -> None:
