@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as M
 
+from fahex_sitl.control import layout as CL
 from fahex_sitl.logging.flight_log import TOPICS, FlightLogger, log_path_for
 from fahex_sitl.logging.ulog import ULogWriter
 from fahex_sitl.mavlink.log_server import LOG_DATA_LEN, LogServer, list_logs
@@ -51,6 +52,36 @@ def test_ulog_writer_round_trip(tmp_path):
     assert (m.timestamp, m.message, m.log_level_str()) == (5000, "low battery", "WARNING")
 
 
+def test_topic_records_pack_many_samples_as_write_packs_one(tmp_path):
+    # the logger packs its samples in blocks (Topic.records); the bytes must be those of one write per sample
+    fields = [("uint64_t", "timestamp"), ("float[3]", "xyz"), ("bool", "ok"), ("uint8_t", "n"), ("double", "lat")]
+    one, block = ULogWriter(tmp_path / "one.ulg", 0), ULogWriter(tmp_path / "block.ulg", 0)
+    t1, t2 = one.add_topic("t", fields), block.add_topic("t", fields)
+    rows = [(1000 * i, 0.1 * i, -2.5, 1e-7 * i, i % 3 == 0, i, 47.0 + 1e-9 * i) for i in range(7)]
+    for r in rows:
+        one.write(t1, r)
+    a = np.array(rows, dtype=np.float64)
+    block.write_raw(t2.records([a[:, 0], a[:, 1:4], a[:, 4] > 0.5, a[:, 5], a[:, 6]]).tobytes())
+    one.close()
+    block.close()
+    assert (tmp_path / "one.ulg").read_bytes() == (tmp_path / "block.ulg").read_bytes()
+
+
+def _data_timestamps(path) -> list[tuple[str, int]]:
+    """(kind, timestamp) of every D and L message, in file order (the ULog layout: uint16 size, uint8 type)."""
+    raw = path.read_bytes()
+    i, out = 16, []
+    while i + 3 <= len(raw):
+        size, kind = struct.unpack_from("<HB", raw, i)
+        body = raw[i + 3:i + 3 + size]
+        if kind == ord("D"):
+            out.append(("D", struct.unpack_from("<Q", body, 2)[0]))
+        elif kind == ord("L"):
+            out.append(("L", struct.unpack_from("<Q", body, 1)[0]))
+        i += 3 + size
+    return out
+
+
 @pytest.mark.parametrize("fields, match", [
     ([("float", "x")], "first field"),
     ([("uint64_t", "timestamp"), ("float16", "x")], "unknown field type"),
@@ -66,9 +97,9 @@ def test_ulog_writer_refuses_bad_formats(tmp_path, fields, match):
 class _Vehicle:
     """A real closed loop and autopilot with a flight logger, advanced by hand (autopilot updates every 20 ms)."""
 
-    def __init__(self, log_dir):
-        v = default_vehicle()
-        self.loop = ClosedLoop(v, test_controllers(v))
+    def __init__(self, log_dir, loop: ClosedLoop | None = None):
+        v = default_vehicle() if loop is None else loop.vehicle
+        self.loop = ClosedLoop(v, test_controllers(v)) if loop is None else loop
         self.params = build_param_store(v, sysid=1, speedup=10.0, control_hz=500, physics_hz=1000)
         self.ap = Autopilot(self.loop, self.params, LocalFrame(DEFAULT_HOME))
         self.unix = UNIX0
@@ -108,6 +139,15 @@ def flown(tmp_path_factory):
     assert v.ap.disarm().ok
     v.fly(0.1)
     return v, first, t_arm, t_disarm
+
+
+def test_records_and_log_strings_are_in_time_order_in_the_file(flown):
+    # samples are packed in blocks, topic by topic; the file still holds them in the order they were taken
+    v, first, _t_arm, _t_disarm = flown
+    stamps = _data_timestamps(first)
+    assert sum(k == "D" for k, _ in stamps) > 1000 and any(k == "L" for k, _ in stamps)
+    ts = [t for _, t in stamps]
+    assert all(a <= b for a, b in zip(ts, ts[1:]))
 
 
 def test_a_flight_writes_one_ulog_per_arming(flown):
@@ -288,8 +328,6 @@ def test_the_vehicle_serves_logs_and_ftp_on_the_link_asked(flown):
 def test_payload_status_reports_the_cable_payload(tmp_path):
     """With the paper's cable payload hanging still under a hovering vehicle: the winch's cable length, the tension of
     the hanging mass and the payload's position, in a log pyulog reads."""
-    from types import SimpleNamespace
-
     from fahex_sitl.model import layout as L
     from fahex_sitl.model.params import WinchProfile, initial_state
 
@@ -297,19 +335,14 @@ def test_payload_status_reports_the_cable_payload(tmp_path):
     y0 = initial_state(pos_ned=(0.0, 0.0, -5.0))
     loop = ClosedLoop(v, test_controllers(v), payload=True, winch=WinchProfile(1.0, 2.0, 0.2, 1.0), ground=False,
                       state=y0)
-    loop.cmd[0:3] = y0[L.POS]
+    loop.cmd[CL.C_POS:CL.C_POS + 3] = y0[L.POS]
     loop.arm(True)
     loop.advance(2.0)            # the pay-out (0.2 s .. 1.2 s) is over, the payload hangs still
-    params = build_param_store(v, sysid=1, speedup=1.0, control_hz=500, physics_hz=1000)
-    state = SimpleNamespace(pos_ned=loop.y[L.POS].copy(), q_nb=(1.0, 0.0, 0.0, 0.0), omega_b=np.zeros(3),
-                            rotor_thrust=np.zeros(6), rotor_speed=np.zeros(6), yaw=0.0, on_ground=False)
-    ap = SimpleNamespace(loop=loop, state=state, armed=True)
-    w = ULogWriter(tmp_path / "p.ulg", 0)
-    logger = FlightLogger(ap, params, tmp_path)
-    topic = w.add_topic("payload_status", TOPICS["payload_status"][1])
-    w.write(topic, logger._v_payload_status(int(loop.t * 1e6), ap, state))
-    w.close()
-    d = pyulog.ULog(str(tmp_path / "p.ulg")).get_dataset("payload_status").data
+    vehicle = _Vehicle(tmp_path, loop=loop)   # its autopilot senses the hovering, armed vehicle
+    vehicle.log.update(loop.t)   # armed: the log opens and takes its first sample
+    vehicle.log.close()
+    (path,) = vehicle.log.finished
+    d = pyulog.ULog(str(path)).get_dataset("payload_status").data
     m_payload = float(loop.p[L.P_PAY_M])
     assert d["attached"][0] == 1 and d["cable_length_m"][0] == pytest.approx(2.0)
     assert d["tension_n"][0] == pytest.approx(m_payload * 9.81, rel=0.01)   # hanging still: m g (measured 0.04 %)

@@ -39,6 +39,8 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+import numpy as np
+
 from ..control import layout as CL
 from ..model import layout as L
 from ..model.dynamics import winch
@@ -96,8 +98,28 @@ TOPICS: dict[str, tuple[float, list[tuple[str, str]]]] = {
                              ("float", "tension_n"), (_F3, "cable_direction"), (_F3, "payload_position")]),
 }
 _ON_CHANGE_KEEPALIVE_S = 1.0
-_NAN12 = [math.nan] * 12
-_ZERO6 = [0.0] * 6
+#: samples buffered before they are packed and written (~5 s of flight at 25 Hz, what the 64 KiB file buffer held
+#: before; a flush or a log string writes them sooner)
+_ROWS_PER_WRITE = 128
+_KEY_STRIDE = 32                   # a record's place in the file: sample row * _KEY_STRIDE + topic index
+
+# Columns of one sample row (FlightLogger._sample): simulated time, then what the topics are made of
+_C_T, _C_TS, _C_Q, _C_OMEGA, _C_POS, _C_VEL, _C_YAW, _C_THRUST, _C_SPEED = 0, 1, 2, 6, 9, 12, 15, 16, 22
+_C_OUT = 28                        # loop.out[O_WRENCH .. O_REF_YAW]
+_C_FORCE = _C_OUT
+_C_TORQUE = _C_OUT + 3
+_C_ATT_REF = _C_OUT + CL.O_ATT_REF - CL.O_WRENCH
+_C_REF_POS = _C_OUT + CL.O_REF_POS - CL.O_WRENCH
+_C_REF_YAW = _C_OUT + CL.O_REF_YAW - CL.O_WRENCH
+_C_REF_VEL = _C_REF_YAW + 1
+_C_HEALTH = _C_REF_VEL + 3
+_C_BATT = _C_HEALTH + 6            # voltage, current, discharged mAh, remaining
+_C_ARMED = _C_BATT + 4
+_C_GPS_FAILED = _C_ARMED + 1
+_C_PAY_ON, _C_CABLE_LEN, _C_CABLE_Q, _C_TENSION = _C_GPS_FAILED + 1, _C_GPS_FAILED + 2, _C_GPS_FAILED + 3, \
+    _C_GPS_FAILED + 6
+_N_COLUMNS = _C_TENSION + 1
+_NO_CABLE = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # pay_on, length, direction (3), tension
 
 
 def log_path_for(log_dir: Path, unix_s: float) -> Path:
@@ -138,7 +160,10 @@ class FlightLogger:
         self.sw_version = int(sw_version)
         self._w: ulog.ULogWriter | None = None
         self._topics: dict[str, ulog.Topic] = {}
-        self._sched: list[list] = []
+        self._periodic: list[list] = []    # [next due, interval, columns function, topic, topic index]
+        self._on_change: list[list] = []   # [next keep-alive, last values, topic, topic index]
+        self._rows: list[list] = []        # samples not yet written (_C_* columns)
+        self._changed: list[tuple[int, bytes]] = []   # on-change records not yet written: (key, record)
         self._t0_unix = 0.0
         self._t0_sim = 0.0
         self._armed_at_us = 0
@@ -200,8 +225,15 @@ class FlightLogger:
         self._w, self.path = w, path
         self._t0_unix, self._t0_sim = now, t_sim
         self._armed_at_us = int(t_sim * 1e6)
-        self._sched = [[-math.inf, interval, getattr(self, "_v_" + name), self._topics[name], None]
-                       for name, (interval, _fields) in TOPICS.items()]
+        self._periodic, self._on_change, self._rows, self._changed = [], [], [], []
+        for k, (name, (interval, _fields)) in enumerate(TOPICS.items()):
+            if interval > 0.0:
+                self._periodic.append([-math.inf, interval, getattr(self, "_c_" + name), self._topics[name], k])
+            else:
+                self._on_change.append([-math.inf, None, self._topics[name], k])
+        f_max = self.ap.loop.vehicle.f_max
+        self._k_body, self._k_rotor = 1.0 / (6.0 * f_max), 1.0 / f_max     # thrust as a fraction of the maximum
+        self._k_pwm = 1000.0 / self.ap.loop.vehicle.rotors.omega_max
         w.log("INFO", f"[logger] {path.parent.name}/{path.name}", self._armed_at_us)
         for severity, text, t in self._pending:    # what was said while arming (the command came first)
             if t >= t_sim - 1.0:
@@ -215,6 +247,7 @@ class FlightLogger:
         if self._w is None:
             return
         try:
+            self._drain()
             self._w.close()
             self.finished.append(self.path)
         except OSError:
@@ -222,6 +255,7 @@ class FlightLogger:
         self._w, self._closing = None, False
 
     def _abandon(self) -> None:
+        self._rows, self._changed = [], []
         if self._w is not None:
             try:
                 self._w.close()
@@ -250,6 +284,7 @@ class FlightLogger:
         """Put what is buffered into the file (before the log is listed or read while it is being written)."""
         if self._w is not None:
             try:
+                self._drain()
                 self._w.flush()
             except OSError:
                 self.errors += 1
@@ -258,6 +293,7 @@ class FlightLogger:
         """A broadcast STATUSTEXT, logged as PX4 logs its console messages."""
         if self._w is not None:
             try:
+                self._drain()          # the samples before it come before it
                 self._w.log(int(severity), text, int(t_sim * 1e6))
             except OSError:
                 self.errors += 1
@@ -265,111 +301,154 @@ class FlightLogger:
 
     # ---- sampling --------------------------------------------------------------------------------------------------
     def _sample(self, t_sim: float) -> None:
-        """Write the topics that are due: periodic ones at their interval (accumulated, so the mean rate is exact on
-        the update grid), on-change ones when their values (after the timestamp) change, and every second."""
+        """Record one sample of the vehicle (one row, see ``_C_*``); the on-change topics are decided here, when
+        their values (after the timestamp) change, and every second. The periodic topics are packed from the rows
+        in :meth:`_drain`, many samples per numpy call instead of one Python call per record."""
         ts = int(t_sim * 1e6)
         ap = self.ap
         st = ap.state
-        due = []                           # written together: one file write per sample
-        for entry in self._sched:          # [next, interval, values function, topic, last values]
-            if entry[1] > 0.0:
-                if t_sim < entry[0]:
-                    continue
-                nxt = entry[0] + entry[1]
-                entry[0] = nxt if nxt > t_sim else t_sim + entry[1]
-                due.append((entry[3], entry[2](ts, ap, st)))
-                continue
-            values = entry[2](ts, ap, st)
-            key = values[1:]
-            if key != entry[4] or t_sim >= entry[0]:
-                entry[4] = key
-                entry[0] = t_sim + _ON_CHANGE_KEEPALIVE_S
-                due.append((entry[3], values))
-        if due:
-            self._w.write_records(due)
-
-    def _v_vehicle_attitude(self, ts, ap, st):
-        return [ts, ts, *st.q_nb]
-
-    def _v_vehicle_angular_velocity(self, ts, ap, st):
-        return [ts, ts, *st.omega_b.tolist()]
-
-    def _v_vehicle_attitude_setpoint(self, ts, ap, st):
-        out = ap.loop.out.tolist()
-        q = euler_to_quat(out[CL.O_ATT_REF], out[CL.O_ATT_REF + 1], out[CL.O_REF_YAW])
-        k = 1.0 / (6.0 * ap.loop.vehicle.f_max)
-        fx, fy, fz = out[CL.O_WRENCH:CL.O_WRENCH + 3]
-        return [ts, *q, fx * k, fy * k, fz * k, 0.0]
-
-    def _v_vehicle_local_position(self, ts, ap, st):
-        o = ap.frame.origin
-        p, v = st.pos_ned.tolist(), st.vel_ned.tolist()
-        ok = not ap.gps_failed
-        return [ts, ts, *p, *v, st.yaw, o.lat_deg, o.lon_deg, o.alt_m, ok, True, ok, True, True, True]
-
-    def _v_vehicle_local_position_setpoint(self, ts, ap, st):
-        out = ap.loop.out.tolist()
-        v = ap.loop.cst[CL.S_REF_VEL:CL.S_REF_VEL + 3].tolist()
-        k = 1.0 / (6.0 * ap.loop.vehicle.f_max)
-        fx, fy, fz = out[CL.O_WRENCH:CL.O_WRENCH + 3]
-        return [ts, *out[CL.O_REF_POS:CL.O_REF_POS + 3], out[CL.O_REF_YAW], math.nan, *v, math.nan, math.nan,
-                math.nan, fx * k, fy * k, fz * k]
-
-    def _v_vehicle_global_position(self, ts, ap, st):
-        lat, lon, alt = ap.frame.to_geo(st.pos_ned)
-        return [ts, ts, lat, lon, alt, True, True]
-
-    def _v_vehicle_gps_position(self, ts, ap, st):
-        lat, lon, alt = ap.frame.to_geo(st.pos_ned)
-        v = st.vel_ned.tolist()
-        utc = int((self._t0_unix + (ts * 1e-6 - self._t0_sim)) * 1e6)
-        fix = 0 if ap.gps_failed else 3
-        return [ts, utc, lat, lon, alt, 0.7, 1.0, *v, math.hypot(v[0], v[1]), fix, 0 if ap.gps_failed else 12]
-
-    def _v_actuator_motors(self, ts, ap, st):
-        if not ap.armed:
-            return [ts, ts, 0, *_ZERO6, *_NAN12[6:]]
-        k = 1.0 / ap.loop.vehicle.f_max
-        u = [min(max(f * k, 0.0), 1.0) for f in st.rotor_thrust.tolist()]
-        return [ts, ts, 0, *u, *_NAN12[6:]]
-
-    def _v_actuator_outputs(self, ts, ap, st):
-        if ap.armed:
-            k = 1000.0 / ap.loop.vehicle.rotors.omega_max
-            pwm = [1000.0 + min(max(w * k, 0.0), 1000.0) for w in st.rotor_speed.tolist()]
-        else:
-            pwm = [900.0] * 6
-        return [ts, 6, *pwm, *_ZERO6, 0.0, 0.0, 0.0, 0.0]
-
-    def _v_vehicle_thrust_setpoint(self, ts, ap, st):
-        return [ts, ts, *ap.loop.out[CL.O_WRENCH:CL.O_WRENCH + 3].tolist()]
-
-    def _v_vehicle_torque_setpoint(self, ts, ap, st):
-        return [ts, ts, *ap.loop.out[CL.O_WRENCH + 3:CL.O_WRENCH + 6].tolist()]
-
-    def _v_battery_status(self, ts, ap, st):
-        b = ap.battery
-        return [ts, b.voltage, b.current_a, b.consumed_mah, b.remaining, True]
-
-    def _v_vehicle_status(self, ts, ap, st):
-        nav = NAV_STATE.get(ap.mode.name, 4)
-        return [ts, self._armed_at_us if ap.armed else 0, 2 if ap.armed else 1, nav, 2, bool(ap.failsafe)]
-
-    def _v_vehicle_land_detected(self, ts, ap, st):
-        landed = not ap.airborne
-        return [ts, landed, landed, bool(st.on_ground)]
-
-    def _v_rotor_status(self, ts, ap, st):
-        return [ts, *st.rotor_thrust.tolist(), *st.rotor_speed.tolist(), *ap.loop.health.tolist()]
-
-    def _v_payload_status(self, ts, ap, st):
         loop = ap.loop
-        p, y = loop.p, loop.y
-        attached = bool(p[L.P_PAY_ON] > 0.5)
-        if not attached:
-            return [ts, False, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan]
-        length = float(winch(ts * 1e-6, p)[0])
-        q = y[L.CABLE_Q].tolist()
-        pos = [float(a) + length * b for a, b in zip(st.pos_ned.tolist(), q)]
-        tension = float(loop.diag[L.DG_TENSION])
-        return [ts, True, length, tension, *q, *pos]
+        out = loop.out.tolist()
+        armed = bool(ap.armed)
+        b = ap.battery
+        p = loop.p
+        if p[L.P_PAY_ON] > 0.5:
+            cable = [1.0, float(winch(ts * 1e-6, p)[0]), *loop.y[L.CABLE_Q].tolist(), float(loop.diag[L.DG_TENSION])]
+        else:
+            cable = _NO_CABLE
+        self._rows.append([t_sim, ts, *st.q_nb, *st.omega_b.tolist(), *st.pos_ned.tolist(), *st.vel_ned.tolist(),
+                           st.yaw, *st.rotor_thrust.tolist(), *st.rotor_speed.tolist(),
+                           *out[CL.O_WRENCH:CL.O_REF_YAW + 1], *loop.cst[CL.S_REF_VEL:CL.S_REF_VEL + 3].tolist(),
+                           *loop.health.tolist(), b.voltage, b.current_a, b.consumed_mah, b.remaining,
+                           armed, bool(ap.gps_failed), *cable])
+        row = len(self._rows) - 1
+        landed = not ap.airborne
+        status, land = self._on_change     # TOPICS order: vehicle_status, vehicle_land_detected
+        for entry, values in ((status, (ts, self._armed_at_us if armed else 0, 2 if armed else 1,
+                                        NAV_STATE.get(ap.mode.name, 4), 2, bool(ap.failsafe))),
+                              (land, (ts, landed, landed, bool(st.on_ground)))):
+            key = values[1:]
+            if key != entry[1] or t_sim >= entry[0]:
+                entry[0], entry[1] = t_sim + _ON_CHANGE_KEEPALIVE_S, key
+                topic = entry[2]
+                self._changed.append((row * _KEY_STRIDE + entry[3], topic.packer.pack(*topic.header, *values)))
+        if len(self._rows) >= _ROWS_PER_WRITE:
+            self._drain()
+
+    def _drain(self) -> None:
+        """Write what the buffered samples owe: every topic due at each sample, in the order of the samples (and,
+        within one, of :data:`TOPICS`), as one file write."""
+        if not self._rows or self._w is None:
+            self._rows, self._changed = [], []
+            return
+        a = np.array(self._rows, dtype=np.float64)
+        blobs, keys, sizes = [], [], []
+        for entry in self._periodic:       # [next, interval, columns function, topic, topic index]
+            idx = _due_rows(entry, a[:, _C_T])
+            if idx.size:
+                topic = entry[3]
+                blobs.append(topic.records(entry[2](a[idx])).tobytes())
+                keys.append(idx * _KEY_STRIDE + entry[4])
+                sizes.append(np.full(idx.size, topic.packer.size))
+        for key, data in self._changed:
+            blobs.append(data)
+            keys.append(np.array([key]))
+            sizes.append(np.array([len(data)]))
+        self._rows, self._changed = [], []
+        if blobs:
+            self._w.write_raw(_interleave(b"".join(blobs), np.concatenate(keys), np.concatenate(sizes)))
+
+    # the periodic topics' columns, from a block of sample rows ``a`` (field order of TOPICS)
+    def _c_vehicle_attitude(self, a):
+        ts = a[:, _C_TS]
+        return [ts, ts, a[:, _C_Q:_C_Q + 4]]
+
+    def _c_vehicle_angular_velocity(self, a):
+        ts = a[:, _C_TS]
+        return [ts, ts, a[:, _C_OMEGA:_C_OMEGA + 3]]
+
+    def _c_vehicle_attitude_setpoint(self, a):
+        q = np.array([euler_to_quat(r[_C_ATT_REF], r[_C_ATT_REF + 1], r[_C_REF_YAW]) for r in a.tolist()])
+        return [a[:, _C_TS], q, a[:, _C_FORCE:_C_FORCE + 3] * self._k_body, 0.0]
+
+    def _c_vehicle_local_position(self, a):
+        ts, o, ok = a[:, _C_TS], self.ap.frame.origin, a[:, _C_GPS_FAILED] < 0.5
+        return [ts, ts, a[:, _C_POS], a[:, _C_POS + 1], a[:, _C_POS + 2], a[:, _C_VEL], a[:, _C_VEL + 1],
+                a[:, _C_VEL + 2], a[:, _C_YAW], o.lat_deg, o.lon_deg, o.alt_m, ok, True, ok, True, True, True]
+
+    def _c_vehicle_local_position_setpoint(self, a):
+        nan = math.nan
+        return [a[:, _C_TS], a[:, _C_REF_POS], a[:, _C_REF_POS + 1], a[:, _C_REF_POS + 2], a[:, _C_REF_YAW], nan,
+                a[:, _C_REF_VEL], a[:, _C_REF_VEL + 1], a[:, _C_REF_VEL + 2], nan,
+                a[:, _C_FORCE:_C_FORCE + 3] * self._k_body]
+
+    def _geo(self, a):
+        to_geo = self.ap.frame.to_geo
+        return np.array([to_geo(r) for r in a[:, _C_POS:_C_POS + 3].tolist()]).reshape(-1, 3)
+
+    def _c_vehicle_global_position(self, a):
+        ts, g = a[:, _C_TS], self._geo(a)
+        return [ts, ts, g[:, 0], g[:, 1], g[:, 2], True, True]
+
+    def _c_vehicle_gps_position(self, a):
+        ts, g, ok = a[:, _C_TS], self._geo(a), a[:, _C_GPS_FAILED] < 0.5
+        utc = ((self._t0_unix + (ts * 1e-6 - self._t0_sim)) * 1e6).astype(np.int64)   # int(): toward zero
+        vn, ve = a[:, _C_VEL], a[:, _C_VEL + 1]
+        return [ts, utc, g[:, 0], g[:, 1], g[:, 2], 0.7, 1.0, vn, ve, a[:, _C_VEL + 2], np.hypot(vn, ve),
+                np.where(ok, 3, 0), np.where(ok, 12, 0)]
+
+    def _c_actuator_motors(self, a):
+        ts, armed = a[:, _C_TS], a[:, _C_ARMED:_C_ARMED + 1] > 0.5
+        u = np.where(armed, np.clip(a[:, _C_THRUST:_C_THRUST + 6] * self._k_rotor, 0.0, 1.0), 0.0)
+        return [ts, ts, 0, np.hstack([u, np.full((len(a), 6), math.nan)])]
+
+    def _c_actuator_outputs(self, a):
+        armed = a[:, _C_ARMED:_C_ARMED + 1] > 0.5
+        pwm = np.where(armed, 1000.0 + np.clip(a[:, _C_SPEED:_C_SPEED + 6] * self._k_pwm, 0.0, 1000.0), 900.0)
+        return [a[:, _C_TS], 6, np.hstack([pwm, np.zeros((len(a), 10))])]
+
+    def _c_vehicle_thrust_setpoint(self, a):
+        ts = a[:, _C_TS]
+        return [ts, ts, a[:, _C_FORCE:_C_FORCE + 3]]
+
+    def _c_vehicle_torque_setpoint(self, a):
+        ts = a[:, _C_TS]
+        return [ts, ts, a[:, _C_TORQUE:_C_TORQUE + 3]]
+
+    def _c_battery_status(self, a):
+        return [a[:, _C_TS], *a[:, _C_BATT:_C_BATT + 4].T, True]
+
+    def _c_rotor_status(self, a):
+        return [a[:, _C_TS], a[:, _C_THRUST:_C_THRUST + 6], a[:, _C_SPEED:_C_SPEED + 6],
+                a[:, _C_HEALTH:_C_HEALTH + 6]]
+
+    def _c_payload_status(self, a):
+        on = a[:, _C_PAY_ON] > 0.5
+        length, q = a[:, _C_CABLE_LEN], a[:, _C_CABLE_Q:_C_CABLE_Q + 3]
+        pos = np.where(on[:, None], a[:, _C_POS:_C_POS + 3] + length[:, None] * q, math.nan)
+        return [a[:, _C_TS], on, length, a[:, _C_TENSION], q, pos]
+
+
+def _due_rows(entry: list, t: np.ndarray) -> np.ndarray:
+    """The rows (sample times ``t``) at which a periodic topic is due: at its interval, accumulated (so the mean
+    rate is exact on the update grid), never twice at one sample; ``entry[0]`` is its next due time."""
+    nxt, interval = entry[0], entry[1]
+    rows = []
+    for i, ti in enumerate(t.tolist()):
+        if ti >= nxt:
+            rows.append(i)
+            nxt += interval
+            if nxt <= ti:
+                nxt = ti + interval
+    entry[0] = nxt
+    return np.array(rows, dtype=np.int64)
+
+
+def _interleave(data: bytes, keys: np.ndarray, sizes: np.ndarray) -> bytes:
+    """The records of ``data`` (back to back, ``sizes`` bytes each) reordered by ``keys``."""
+    order = np.argsort(keys, kind="stable")
+    starts = np.cumsum(sizes) - sizes
+    size_o = sizes[order]
+    out_start = np.cumsum(size_o) - size_o
+    idx = np.arange(int(size_o.sum())) + np.repeat(starts[order] - out_start, size_o)
+    return np.frombuffer(data, dtype=np.uint8)[idx].tobytes()

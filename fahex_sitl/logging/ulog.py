@@ -20,7 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO, Sequence
 
-__all__ = ["ULogWriter", "Topic", "ULOG_MAGIC", "SYNC_MAGIC", "TYPE_CODES"]
+import numpy as np
+
+__all__ = ["ULogWriter", "Topic", "ULOG_MAGIC", "SYNC_MAGIC", "TYPE_CODES", "NUMPY_TYPES"]
 
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 SYNC_MAGIC = bytes([0x2F, 0x73, 0x13, 0x20, 0x25, 0x0C, 0xBB, 0x12])
@@ -45,16 +47,40 @@ def _field(spec: str) -> tuple[str, int]:
     return spec, 0
 
 
+#: ULog field types -> numpy types (little-endian; a ``char[N]`` string has no numpy column here)
+NUMPY_TYPES = {"int8_t": "i1", "uint8_t": "u1", "int16_t": "<i2", "uint16_t": "<u2", "int32_t": "<i4",
+               "uint32_t": "<u4", "int64_t": "<i8", "uint64_t": "<u8", "float": "<f4", "double": "<f8", "bool": "?"}
+_HEADER_FIELDS = [("_msg_size", "<u2"), ("_msg_type", "u1"), ("_msg_id", "<u2")]
+
+
 @dataclass(frozen=True)
 class Topic:
     """A subscribed message: its id in the file, its packer and its value count (an array field counts once per
-    element, a ``char[N]`` string once)."""
+    element, a ``char[N]`` string once), and the numpy record of one whole ``D`` message (None when a field is a
+    string), with which :meth:`records` packs many samples at once."""
 
     name: str
     msg_id: int
     packer: struct.Struct       # the whole ``D`` message: header (size, type, msg_id), then the fields
     n_values: int
     header: tuple[int, int, int]   # (payload size, ord("D"), msg_id)
+    dtype: np.dtype | None = None  # the same message as a packed numpy record (fields by name)
+
+    def records(self, columns: Sequence) -> np.ndarray:
+        """``D`` messages of many samples at once: one column per field, in field order (an array field's column
+        has one row per sample and one column per element; a scalar broadcasts). Returns the packed records
+        (``.tobytes()`` is what :meth:`ULogWriter.write_raw` takes)."""
+        if self.dtype is None:
+            raise TypeError(f"topic {self.name!r} has a string field: write it with ULogWriter.write")
+        n = len(columns[0])
+        rec = np.empty(n, self.dtype)
+        rec["_msg_size"], rec["_msg_type"], rec["_msg_id"] = self.header
+        names = self.dtype.names[len(_HEADER_FIELDS):]
+        if len(columns) != len(names):
+            raise ValueError(f"topic {self.name!r}: {len(columns)} columns for {len(names)} fields")
+        for name, col in zip(names, columns):
+            rec[name] = col
+        return rec
 
 
 class ULogWriter:
@@ -116,7 +142,12 @@ class ULogWriter:
         self._formats.add(name)
         packer = struct.Struct("".join(codes))
         msg_id = len(self._topics)
-        topic = Topic(name, msg_id, packer, n_values, (packer.size - 3, ord("D"), msg_id))
+        dtype = None
+        if all(_field(t)[0] != "char" for t, _ in fields):
+            dtype = np.dtype(_HEADER_FIELDS + [(n, NUMPY_TYPES[_field(t)[0]], (_field(t)[1],)) if _field(t)[1]
+                                               else (n, NUMPY_TYPES[t]) for t, n in fields])
+            assert dtype.itemsize == packer.size, (name, dtype.itemsize, packer.size)
+        topic = Topic(name, msg_id, packer, n_values, (packer.size - 3, ord("D"), msg_id), dtype)
         self._topics[name] = topic
         return topic
 
@@ -153,11 +184,11 @@ class ULogWriter:
             self._start_data()
         self._f.write(topic.packer.pack(*topic.header, *values))
 
-    def write_records(self, records: Sequence[tuple[Topic, Sequence]]) -> None:
-        """Several data records, ``(topic, values)`` each, in one write (what a logger samples at one instant)."""
+    def write_raw(self, data: bytes) -> None:
+        """Data records already packed (:meth:`Topic.records`), written as they are."""
         if not self._in_data:
             self._start_data()
-        self._f.write(b"".join([t.packer.pack(*t.header, *v) for t, v in records]))
+        self._f.write(data)
 
     def log(self, level: str | int, text: str, timestamp_us: int) -> None:
         """A logged string (``L``), as PX4's console messages appear in a log."""
