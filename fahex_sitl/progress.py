@@ -26,6 +26,12 @@ from tqdm import tqdm
 
 __all__ = ["bar", "phase", "interactive"]
 
+# tqdm starts a monitor thread with its first bar, even a disabled one. The commands fork worker processes after
+# making their bar (the Monte Carlo and campaign pools), and forking a process that has another thread can hand
+# the children a lock that thread held: they wait on it forever. Every update is drawn (miniters=1), so the
+# monitor, which only retunes miniters, has nothing to do.
+tqdm.monitor_interval = 0
+
 
 def interactive(enabled: bool = True) -> bool:
     """Progress is shown: enabled, and stderr is a terminal."""

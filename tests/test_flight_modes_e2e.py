@@ -20,6 +20,9 @@ pytestmark = pytest.mark.slow
 mavsdk = pytest.importorskip("mavsdk")
 
 SPEEDUP = 10.0       # simulated s per wall s (the follow_me target moves on the wall clock times this)
+# Attitude offboard flies open loop in height (thrust is the client's): at 10x a client slowed by a loaded machine
+# for ~1 s lets 10 simulated s pass, enough to fall back to the ground. At 2x the test's reaction window is ~4.5 s.
+ATTITUDE_SPEEDUP = 2.0
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -263,7 +266,10 @@ async def _attitude_offboard(sitl) -> dict:
             return (await _first(telemetry.subscribe_position())).relative_altitude_m > 3.0
         await _until(climbing, 20.0)
         res["climbed"] = True
-        await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.8 * hover))     # slow the climb
+        # slow the climb: 0.9 x hover decelerates at 1 m/s^2, so from ~4 m/s the vehicle stops ~8 m higher and
+        # would be back on the ground ~9 simulated s after this line if nobody acted (the window for the test to
+        # see the climb end and roll)
+        await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.9 * hover))
 
         async def slow():
             return (await _first(telemetry.subscribe_velocity_ned())).down_m_s > -0.3
@@ -283,7 +289,7 @@ async def _attitude_offboard(sitl) -> dict:
         await _until(levelled, 30.0)
         res["levelled"] = True
         await offboard.stop()                                                     # MAVSDK: Hold
-        await asyncio.sleep(6.0 / SPEEDUP)
+        await asyncio.sleep(6.0 / ATTITUDE_SPEEDUP)
         res["after_stop"] = (await _first(telemetry.subscribe_flight_mode()),
                              await _first(telemetry.subscribe_velocity_ned()))
 
@@ -297,7 +303,7 @@ async def _attitude_offboard(sitl) -> dict:
 def test_attitude_offboard_with_mavsdk_and_thrust_body(fahex_sitl):
     from mavsdk.plugins.telemetry import FlightMode
 
-    sitl = fahex_sitl(speedup=SPEEDUP)
+    sitl = fahex_sitl(speedup=ATTITUDE_SPEEDUP)
     res = asyncio.run(asyncio.wait_for(_attitude_offboard(sitl), 180.0))
     assert 0.05 < res["hover"] < 0.2                   # m g over the six rotors' largest collective thrust
     assert res["climbed"]                              # 1.3 x hover thrust takes off in Offboard

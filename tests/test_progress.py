@@ -70,3 +70,17 @@ def test_run_knows_when_it_will_compile(tmp_path, monkeypatch):
     (cache / "sitl_x").mkdir(parents=True)
     (cache / "sitl_x" / "engine.run_ticks-60.py311.nbi").write_bytes(b"")
     assert _compile_outlook()[0] is False                           # cached: no announcement
+
+
+def test_a_bar_starts_no_thread_so_the_worker_pools_fork_a_single_threaded_process():
+    # tqdm's monitor thread would start with the first bar, even a disabled one; the Monte Carlo and campaign pools
+    # fork after making their bar, and a fork beside another thread can hand the workers a lock held forever
+    import threading
+
+    from fahex_sitl.progress import bar
+
+    with bar(total=3, enabled=False) as b:
+        b.update()
+    with bar(total=3, enabled=True) as b:
+        b.update()
+    assert not [t.name for t in threading.enumerate() if "tqdm" in t.name]
