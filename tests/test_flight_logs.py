@@ -230,21 +230,18 @@ def test_the_vehicle_serves_logs_and_ftp_on_the_link_asked(flown):
     """MavlinkVehicle with the daemon's file services: LOG_* and FTP answered on the link they came on, the FTP root
     with the parameter file and the mission as a plan (read back by the mission-file parser), FTP in
     AUTOPILOT_VERSION."""
-    from types import SimpleNamespace
-
     from fahex_sitl.mavlink.ftp_server import OP
     from fahex_sitl.mission.files import parse_plan
     from fahex_sitl.mission.items import Mission, MissionItem
     from fahex_sitl.sitl.clock import BootClock
-    from fahex_sitl.sitl.daemon import DaemonConfig, LinkConfig, _file_services
     from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
+    from fahex_sitl.sitl.stack import file_services
 
     v, first, *_ = flown
     wall = [100.0]
     clock = BootClock(source=lambda: wall[0])
     mav = MavlinkVehicle(v.ap, v.params, clock, sysid=1, n_links=2)
-    cfg = DaemonConfig(links=(LinkConfig("a", ("127.0.0.1", 0)),), log_dir=first.parent.parent)
-    logger, mav.file_services = _file_services(SimpleNamespace(autopilot=v.ap, mav=mav, params=v.params), cfg)
+    logger, mav.file_services = file_services(v.ap, mav, v.params, first.parent.parent, sysid=1)
     item = MissionItem(0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 2.0, 0.0,
                        math.nan, DEFAULT_HOME.lat_e7 + 1000, DEFAULT_HOME.lon_e7, 12.0)
     assert mav.preload(Mission.from_items([item]))[0]

@@ -19,17 +19,15 @@ from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from fahex_sitl.control import layout as CL  # noqa: E402
 from fahex_sitl.mission.items import Mission, MissionItem  # noqa: E402
-from fahex_sitl.model.vehicle import default_vehicle  # noqa: E402
 from fahex_sitl.sitl.clock import BootClock, Pacer, chunk_ticks  # noqa: E402
-from fahex_sitl.sitl.engine import ClosedLoop  # noqa: E402
 from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame, parse_home  # noqa: E402
-from fahex_sitl.sitl.mavlink_vehicle import CAPABILITIES, FLIGHT_SW_VERSION, MavlinkVehicle  # noqa: E402
-from fahex_sitl.sitl.params import build_param_store  # noqa: E402
+from fahex_sitl.sitl.mavlink_vehicle import CAPABILITIES, FLIGHT_SW_VERSION  # noqa: E402
+from fahex_sitl.sitl.stack import build_stack  # noqa: E402
 from fahex_sitl.sitl.vehicle_logic import (  # noqa: E402
-    Autopilot, FlightMode, mode_from_custom_mode, px4_custom_mode,
+    FlightMode, mode_from_custom_mode, px4_custom_mode,
 )
 
-from sitl_helpers import MISSIONS as ROOT_MISSIONS, test_controllers  # noqa: E402
+from sitl_helpers import MISSIONS as ROOT_MISSIONS  # noqa: E402
 
 GCS = (245, 190)
 HOME = DEFAULT_HOME
@@ -45,18 +43,16 @@ class FakeTime:
 
 
 class Bench:
-    """Autopilot + MavlinkVehicle on a fake wall clock, with helpers to talk and to fly."""
+    """The daemon's stack (:func:`build_stack`: closed loop, autopilot, MAVLink vehicle) on a fake wall clock, with
+    helpers to talk and to fly; ``params`` are set at start-up as ``--param`` does."""
 
-    def __init__(self, n_links: int = 1, speedup: float = 10.0, **params):
-        v = default_vehicle()
-        self.loop = ClosedLoop(v, test_controllers(v))
-        self.params = build_param_store(v, sysid=1, speedup=speedup, control_hz=500, physics_hz=1000)
-        for k, val in params.items():
-            assert self.params.set(k, val).ok, k
+    def __init__(self, n_links: int = 1, speedup: float = 10.0, payload: bool = False, **params):
         self.time = FakeTime()
         self.clock = BootClock(source=self.time, unix_source=lambda: 1.7e9 + self.time.t)
-        self.ap = Autopilot(self.loop, self.params, LocalFrame(HOME))
-        self.mv = MavlinkVehicle(self.ap, self.params, self.clock, sysid=1, n_links=n_links)
+        self.stack = build_stack(home=HOME, sysid=1, speedup=speedup, params=params.items(), payload=payload,
+                                 n_links=n_links, clock=self.clock)
+        self.loop, self.params, self.ap = self.stack.loop, self.stack.params, self.stack.autopilot
+        self.mv, self.winch = self.stack.mav, self.stack.winch
         self.tx = M.MAVLink(None, srcSystem=GCS[0], srcComponent=GCS[1])
         self.rx = M.MAVLink(None)
         self.vtx = M.MAVLink(None, srcSystem=1, srcComponent=1)
@@ -584,7 +580,8 @@ def test_gcs_link_loss_failsafe_is_off_by_default_and_triggers_when_enabled():
 def test_run_command_line_ports_instance_home_and_errors(tmp_path):
     from fahex_sitl.cli import build_parser, main
     from fahex_sitl.config import ConfigError
-    from fahex_sitl.sitl.daemon import SitlDaemon, config_from_args
+    from fahex_sitl.sitl.daemon import SitlDaemon
+    from fahex_sitl.sitl.run_args import config_from_args
 
     p = build_parser()
     cfg = config_from_args(p.parse_args(["run", "--instance", "3", "--home=-35.363261,149.165230,584,90",

@@ -8,13 +8,7 @@ import math
 import pytest
 
 from fahex_sitl.model import layout as L
-from fahex_sitl.model.vehicle import default_vehicle
-from fahex_sitl.sitl.engine import ClosedLoop
-from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame
-from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
-from fahex_sitl.sitl.vehicle_logic import Autopilot
-from fahex_sitl.sitl.winch import FLAG, RATE_MAX_M_S, Winch
-from sitl_helpers import test_controllers
+from fahex_sitl.sitl.winch import FLAG, RATE_MAX_M_S
 from test_sitl_protocol import Bench, M, of_type
 
 
@@ -25,12 +19,7 @@ pytestmark = pytest.mark.xdist_group("test_winch.shared")
 @pytest.fixture(scope="module")
 def bench():
     """One payload vehicle in the air at 10 m, shared by the checks below (in order)."""
-    b = Bench()
-    v = default_vehicle()
-    b.loop = ClosedLoop(v, test_controllers(v), payload=True)
-    b.ap = Autopilot(b.loop, b.params, LocalFrame(DEFAULT_HOME))
-    b.winch = Winch(b.loop, b.clock)
-    b.mv = MavlinkVehicle(b.ap, b.params, b.clock, sysid=1, winch=b.winch)
+    b = Bench(payload=True)
     assert b.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0] == M.MAV_RESULT_ACCEPTED
     assert b.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, 10)[0] == 0
     b.fly(8.0)
