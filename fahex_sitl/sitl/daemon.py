@@ -377,8 +377,7 @@ class SitlDaemon:
         if not (loop.t >= st.next_ap - 0.5 * loop.dt or now - st.last_ap_wall >= _AP_WALL_S):
             return []
         events = self.autopilot.update(loop.t, now)
-        if self.flight_log is not None:
-            self.flight_log.update(loop.t)
+        self.flight_log.update(loop.t)
         st.spent["autopilot"] += pc() - t1
         st.next_ap = max(st.next_ap + 1.0 / AUTOPILOT_HZ, loop.t + 0.5 * loop.dt)
         st.last_ap_wall = now
@@ -403,8 +402,7 @@ class SitlDaemon:
         reason = self._stop or "error"
         counters = self._counters(wall, spent)
         summary = RunSummary(reason, float(self.loop.t), wall, counters)
-        if self.flight_log is not None:
-            self.flight_log.close()
+        self.flight_log.close()
         self.tlogs.close()
         if recorder is not None:
             recorder.close()
@@ -433,5 +431,5 @@ class SitlDaemon:
         counters.update({f"time_{k}_s": v for k, v in spent.items()})
         counters["time_other_s"] = max(0.0, wall - sum(spent.values()))
         counters["startup_s"] = self._startup_s
-        counters["flight_log_errors"] = self.flight_log.errors if self.flight_log is not None else 0
+        counters["flight_log_errors"] = self.flight_log.errors
         return counters
