@@ -18,11 +18,20 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import TYPE_CHECKING, Any, Callable, Iterable
 
 from ..config import ConfigError
 from .clock import BootClock
 from .geo import DEFAULT_HOME, GeoPoint, LocalFrame
+
+if TYPE_CHECKING:   # for the annotations only: importing these compiles flight code
+    from ..logging.flight_log import FlightLogger
+    from ..mavlink.param_server import ParamStore
+    from ..model.vehicle import VehicleConfig
+    from .engine import ClosedLoop, EngineOptions
+    from .mavlink_vehicle import MavlinkVehicle
+    from .vehicle_logic import Autopilot
+    from .winch import Winch
 
 # numpy, numba and the engine are imported inside build_stack: this module is imported when the ``run``
 # sub-command is registered, and some kernels compile when their module is imported (see compile_outlook).
@@ -57,17 +66,17 @@ def compile_outlook(measured_s: float | None = None) -> tuple[bool, float]:
 class Stack:
     """The objects of one simulated vehicle, wired together (see :func:`build_stack`)."""
 
-    vehicle: Any                 # VehicleConfig
-    options: Any                 # EngineOptions, from the vehicle's limits
-    controller_source: str       # "shipped" or "directory" (FAH_CTL_SRC)
-    loop: Any                    # ClosedLoop
-    params: Any                  # ParamStore
+    vehicle: VehicleConfig
+    options: EngineOptions              # rates, and the limits of the vehicle
+    controller_source: str              # "shipped" or "directory"
+    loop: ClosedLoop
+    params: ParamStore
     frame: LocalFrame
-    autopilot: Any               # Autopilot
-    mav: Any                     # MavlinkVehicle
+    autopilot: Autopilot
+    mav: MavlinkVehicle
     clock: BootClock
-    winch: Any = None            # Winch (compid 169) with the payload, else None
-    flight_log: Any = None       # FlightLogger with a log directory, else None
+    winch: Winch | None = None          # with the payload (MAVLink component 169)
+    flight_log: FlightLogger | None = None      # with a log directory
 
 
 def build_stack(*, vehicle=None, controllers: Path | None = None, home: GeoPoint = DEFAULT_HOME, sysid: int = 1,
