@@ -13,6 +13,7 @@ import pytest  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from fahex_sitl.config import ConfigError  # noqa: E402
+from fahex_sitl.model import layout as L  # noqa: E402
 from fahex_sitl.sitl.clock import BootClock  # noqa: E402
 from fahex_sitl.sitl.geo import parse_home  # noqa: E402
 from fahex_sitl.sitl.links import LinkConfig, open_links  # noqa: E402
@@ -33,7 +34,7 @@ def test_build_stack_wires_the_daemons_vehicle(tmp_path):
     assert math.degrees(s.autopilot.state.yaw) == pytest.approx(90.0)
     assert s.frame.origin.alt_m == 584 and s.autopilot.loop is s.loop and s.mav.ap is s.autopilot
     assert len(s.mav.mission_server.mission) == 6 and s.autopilot.mission_state == M.MISSION_STATE_NOT_STARTED
-    assert s.winch is not None and s.mav.winch is s.winch and s.loop.p[53] > 0.0      # P_PAY_M: a payload hangs
+    assert s.winch is not None and s.mav.winch is s.winch and s.loop.p[L.P_PAY_M] > 0.0     # a payload hangs
     assert s.flight_log is not None and s.mav.file_services is not None
     assert s.mav.autopilot_version(0.0).capabilities & M.MAV_PROTOCOL_CAPABILITY_FTP
     assert s.controller_source == "shipped" and s.loop.dt == pytest.approx(1.0 / s.options.control_hz)
