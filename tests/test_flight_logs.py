@@ -14,11 +14,10 @@ from fahex_sitl.logging.flight_log import TOPICS, FlightLogger, log_path_for
 from fahex_sitl.logging.ulog import ULogWriter
 from fahex_sitl.mavlink.log_server import LOG_DATA_LEN, LogServer, list_logs
 from fahex_sitl.model.vehicle import default_vehicle
-from fahex_sitl.sitl.clock import BootClock
 from fahex_sitl.sitl.engine import ClosedLoop
-from fahex_sitl.sitl.geo import DEFAULT_HOME
+from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame
 from fahex_sitl.sitl.params import build_param_store
-from fahex_sitl.sitl.stack import build_stack
+from fahex_sitl.sitl.vehicle_logic import Autopilot
 from sitl_helpers import test_controllers
 
 pyulog = pytest.importorskip("pyulog")
@@ -65,15 +64,16 @@ def test_ulog_writer_refuses_bad_formats(tmp_path, fields, match):
 
 
 class _Vehicle:
-    """The daemon's stack (closed loop, autopilot, MAVLink vehicle on the wall clock :attr:`wall`) with a flight
-    logger, advanced by hand (autopilot updates every 20 ms)."""
+    """A real closed loop and autopilot with a flight logger, advanced by hand (autopilot updates every 20 ms)."""
 
     def __init__(self, log_dir):
-        self.wall = 0.0
-        s = build_stack(speedup=10.0, clock=BootClock(source=lambda: self.wall))
-        self.loop, self.params, self.ap, self.mav = s.loop, s.params, s.autopilot, s.mav
+        v = default_vehicle()
+        self.loop = ClosedLoop(v, test_controllers(v))
+        self.params = build_param_store(v, sysid=1, speedup=10.0, control_hz=500, physics_hz=1000)
+        self.ap = Autopilot(self.loop, self.params, LocalFrame(DEFAULT_HOME))
         self.unix = UNIX0
         self.log = FlightLogger(self.ap, self.params, log_dir, unix_time=lambda: self.unix, sw_version=7)
+        self.wall = 0.0
 
     def fly(self, sim_s: float, until=None) -> None:
         for _ in range(int(round(sim_s / 0.02))):
@@ -233,6 +233,7 @@ def test_the_vehicle_serves_logs_and_ftp_on_the_link_asked(flown):
     from fahex_sitl.mavlink.ftp_server import OP
     from fahex_sitl.mission.files import parse_plan
     from fahex_sitl.mission.items import Mission, MissionItem
+    from fahex_sitl.sitl.clock import BootClock
     from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
     from fahex_sitl.sitl.stack import file_services
 
@@ -328,8 +329,11 @@ def test_a_log_that_cannot_be_written_stops_logging_not_the_vehicle(tmp_path):
 def test_the_log_is_complete_before_the_disarm_is_sent(tmp_path):
     """The daemon hands the logger what it is about to send: the disarm's messages go into the log and the log is
     closed (its size final) before any client hears of the disarm and asks for the list."""
+    from fahex_sitl.sitl.clock import BootClock
+    from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
+
     v = _Vehicle(tmp_path)
-    mav = v.mav
+    mav = MavlinkVehicle(v.ap, v.params, BootClock(source=lambda: v.wall), sysid=1)
     v.fly(0.1)
     outs = mav.handle(_msg(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
                                                           0)), v.wall, 0)
