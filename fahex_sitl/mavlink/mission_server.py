@@ -38,17 +38,19 @@ Clear, set current
     ``MISSION_SET_CURRENT(seq)`` → broadcast ``MISSION_CURRENT``; an invalid seq → ``STATUSTEXT``, no change.
     :meth:`MissionServer.set_current` is the same for ``MAV_CMD_DO_SET_MISSION_CURRENT`` and for the executor.
 Plan types
-    MISSION (0), FENCE (1) and RALLY (2) are stored as three independent plans (fences will be used by a later
-    issue; an empty fence/rally plan answers ``MISSION_COUNT(0)``, which is what QGC expects on connect). Any other
+    MISSION (0), FENCE (1) and RALLY (2) are stored as three independent plans (the accepted fence is the
+    geofence the vehicle checks; an empty fence/rally plan answers ``MISSION_COUNT(0)``, which is what QGC expects on
+    connect). Any other
     ``mission_type`` → ``MAV_MISSION_UNSUPPORTED``. Partial lists → ``MAV_MISSION_UNSUPPORTED``.
 Addressing
     Requests are accepted when ``target_system`` is ours or 0 and ``target_component`` is ours or 0
     (MAVProxy sends its first messages to 0:0); anything else is ignored.
 
-Executor hooks: :attr:`MissionServer.mission` (the current flight plan), :attr:`MissionServer.current_seq`,
-:attr:`MissionServer.mission_version` (incremented whenever a plan is replaced or cleared), the ``on_change`` and
-``on_current`` callbacks, and the :attr:`mission_state`/:attr:`mission_mode` attributes the executor keeps up to date
-for ``MISSION_CURRENT``.
+Executor hooks: :attr:`MissionServer.mission` (the current flight plan, which the executor reads),
+:meth:`MissionServer.attach_executor` (from then on the executor owns the current item: :attr:`current_seq` reads it
+and a ``MISSION_SET_CURRENT`` reaches it only through ``on_current``), :attr:`MissionServer.mission_version`
+(incremented whenever a plan is replaced or cleared), the ``on_change`` and ``on_current`` callbacks, and the
+:attr:`mission_state`/:attr:`mission_mode` attributes the executor keeps up to date for ``MISSION_CURRENT``.
 
 Note: pymavlink 2.4.50's ``common`` has no ``opaque_id`` fields (MISSION_COUNT/ACK) nor ``mission_id`` in
 MISSION_CURRENT; we do not support plan-change detection (which the devguide makes optional).
@@ -158,7 +160,8 @@ class MissionServer:
         #: Incremented each time any plan is replaced or cleared.
         self.mission_version: int = 0
         self._plans: dict[int, Mission] = {t: Mission((), t) for t in MISSION_TYPES}
-        self._current_seq = 0
+        self._current_seq = 0          # the current item while no executor is attached
+        self._executor = None          # owns the current item once attached (``current_seq`` attribute)
         self._upload: _Upload | None = None
         self._last_upload: tuple[Peer, int, int] | None = None  # (peer, mission_type, count) of the last accept
         self._snapshots: dict[tuple[int, int, int], _Snapshot] = {}
@@ -188,8 +191,13 @@ class MissionServer:
 
     @property
     def current_seq(self) -> int:
-        """Index of the current flight-plan item (0 when the plan is empty)."""
-        return self._current_seq
+        """Index of the current flight-plan item (0 when the plan is empty): the attached executor's."""
+        return self._executor.current_seq if self._executor is not None else self._current_seq
+
+    def attach_executor(self, executor) -> None:
+        """Let ``executor`` (anything with a ``current_seq``) own the current item; this server then only reports
+        it, and forwards ``MISSION_SET_CURRENT`` to ``on_current``."""
+        self._executor = executor
 
     @property
     def upload_in_progress(self) -> bool:
@@ -198,7 +206,7 @@ class MissionServer:
 
     def mission_current(self) -> mavlink.MAVLink_mission_current_message:
         """``MISSION_CURRENT`` for the stored plan, to stream at ~1 Hz."""
-        return mission_current_msg(self._current_seq, len(self.mission), self.mission_state, self.mission_mode)
+        return mission_current_msg(self.current_seq, len(self.mission), self.mission_state, self.mission_mode)
 
     def set_current(self, seq: int) -> tuple[bool, list]:
         """Make ``seq`` the current item (``MISSION_SET_CURRENT``, ``MAV_CMD_DO_SET_MISSION_CURRENT``, executor).
@@ -212,11 +220,12 @@ class MissionServer:
         if not (0 <= seq < n):
             text = f"Set current: item {seq} not in mission ({n} items)"
             return False, [statustext_msg(text)]
-        changed = seq != self._current_seq
-        self._current_seq = int(seq)
+        changed = seq != self.current_seq
+        if self._executor is None:
+            self._current_seq = int(seq)
         if changed and self.on_current is not None:
-            self.on_current(self._current_seq)
-        return True, [self.mission_current()]
+            self.on_current(int(seq))
+        return True, [mission_current_msg(seq, n, self.mission_state, self.mission_mode)]
 
     def set_plan(self, plan: Mission) -> tuple[ValidationResult, list]:
         """Replace a plan locally (e.g. loaded from a file at start-up) if it validates.
@@ -292,15 +301,13 @@ class MissionServer:
             self._snapshots.pop((peer[0], peer[1], mt), None)
         self.mission_version += 1
         self._last_upload = None
-        out: list = []
         if mt == _MISSION:
             self._current_seq = current_seq if 0 <= current_seq < len(plan) else 0
             self.mission_state = (mavlink.MISSION_STATE_NOT_STARTED if len(plan)
                                   else mavlink.MISSION_STATE_NO_MISSION)
-            out.append(self.mission_current())
         if self.on_change is not None:
-            self.on_change(mt, plan)
-        return out
+            self.on_change(mt, plan)     # an attached executor starts the new plan here
+        return [self.mission_current()] if mt == _MISSION else []
 
     def _reject(self, up: _Upload, result: int, reason: str) -> list:
         self._upload = None

@@ -13,7 +13,8 @@
 - Throttle ignored and no ``thrust_body``: roll and pitch are held *independently of position* while the position
   targets keep the vehicle where they say (this vehicle's hybrid, not a PX4 mode).
 
-The cascade takes the thrust through its direct-force command (:data:`fahex_sitl.control.layout.C_DIRECT`).
+The autopilot's offboard task (:mod:`fahex_sitl.sitl.autopilot.offboard`) writes the target through its setpoints; the
+cascade takes the thrust through its direct-force command (:data:`fahex_sitl.control.layout.C_DIRECT`).
 """
 
 from __future__ import annotations
@@ -24,11 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control import layout as CL
 from ..model.rotation import quat_to_euler
 
-__all__ = ["AttitudeTarget", "NOTHING", "parse", "thrust_body_of", "apply", "release", "integrate_rates", "max_thrust",
-           "hover_thrust", "TM_IGNORE_ROLL_RATE", "TM_IGNORE_PITCH_RATE", "TM_IGNORE_YAW_RATE", "TM_THRUST_BODY",
+__all__ = ["AttitudeTarget", "NOTHING", "parse", "thrust_body_of", "integrate_rates", "max_thrust", "hover_thrust",
+           "TM_IGNORE_ROLL_RATE", "TM_IGNORE_PITCH_RATE", "TM_IGNORE_YAW_RATE", "TM_THRUST_BODY",
            "TM_IGNORE_THROTTLE", "TM_IGNORE_ATTITUDE"]
 
 TM_IGNORE_ROLL_RATE, TM_IGNORE_PITCH_RATE, TM_IGNORE_YAW_RATE = 1, 2, 4
@@ -132,25 +132,3 @@ def integrate_rates(tgt: AttitudeTarget, dt: float, tilt_max: float) -> None:
         return
     tgt.roll = _clip(tgt.roll + tgt.rates[0] * dt, tilt_max)
     tgt.pitch = _clip(tgt.pitch + tgt.rates[1] * dt, tilt_max)
-
-
-def apply(ap, tgt: AttitudeTarget) -> None:
-    """Write the target into the cascade's command vector (attitude override, heading, direct thrust)."""
-    loop = ap.loop
-    loop.attitude(tgt.roll, tgt.pitch)
-    if tgt.yaw is not None:
-        ap._command(yaw=tgt.yaw)
-    else:
-        ap._command(yaw_rate=tgt.yaw_rate)
-    cmd = loop.cmd
-    if tgt.thrust is None:
-        cmd[CL.C_DIRECT] = 0.0
-    else:
-        cmd[CL.C_FORCE:CL.C_FORCE + 3] = tgt.thrust * max_thrust(loop)
-        cmd[CL.C_DIRECT] = 3.0
-
-
-def release(loop) -> None:
-    """Back to the position loops: no attitude override, no direct thrust."""
-    loop.attitude(None)
-    loop.cmd[CL.C_DIRECT] = 0.0

@@ -1,26 +1,3 @@
-"""The flight modes that live in their own modules, as tasks of :class:`~fahex_sitl.sitl.vehicle_logic.Autopilot`.
+"""Moved to :mod:`fahex_sitl.sitl.autopilot.flight_tasks`."""
 
-A task has ``can_enter() -> str | None`` (a reason to refuse), ``enter()``, ``update(dt)`` (at every autopilot
-update while its mode is active) and ``leave()``. The manual modes share one :class:`~fahex_sitl.sitl.manual.Sticks`.
-"""
-
-from __future__ import annotations
-
-from .follow_target import FollowTask
-from .manual import ManualTask, Sticks
-from .orbit import OrbitTask
-from .vehicle_logic import FlightMode
-
-__all__ = ["make_tasks"]
-
-
-def make_tasks(ap) -> dict:
-    """FlightMode → task for ``ap``."""
-    sticks = Sticks(ap)
-    return {
-        FlightMode.POSITION: ManualTask(ap, FlightMode.POSITION, sticks),
-        FlightMode.ALTITUDE: ManualTask(ap, FlightMode.ALTITUDE, sticks),
-        FlightMode.STABILIZED: ManualTask(ap, FlightMode.STABILIZED, sticks),
-        FlightMode.ORBIT: OrbitTask(ap),
-        FlightMode.FOLLOW_TARGET: FollowTask(ap),
-    }
+from .autopilot.flight_tasks import *  # noqa: F401,F403

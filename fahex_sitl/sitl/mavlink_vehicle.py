@@ -298,6 +298,7 @@ class MavlinkVehicle:
         self.uid = int(uid) if uid else (0x4641484558000000 | self.sysid)   # "FAHEX" + sysid
         self.mission_server = MissionServer(self.sysid, self.compid, on_change=self._on_plan,
                                             on_current=self._on_current)
+        autopilot.attach_mission_server(self.mission_server)   # the executor reads its plan, owns current_seq
         self.links: list[_Link] = []
         for _ in range(n_links):
             self.add_link()

@@ -1,0 +1,128 @@
+"""Offboard (PX4 OFFBOARD): follow typed position/velocity setpoints and attitude targets.
+
+A :class:`PositionSetpoint` is already in absolute local NED (the MAVLink side resolves the frame and the
+``type_mask``, :mod:`fahex_sitl.sitl.offboard_messages`): per axis group position, else velocity, else hold.
+Accelerations are ignored (the cascade takes no acceleration feed-forward). An
+:class:`~fahex_sitl.sitl.attitude_offboard.AttitudeTarget` (attitude or body rates with collective or body thrust;
+without thrust, roll and pitch are held **independently of position**: fully actuated, the position loop keeps
+working with lateral force) lapses after COM_OF_LOSS_T without a new one. Entry is DENIED unless setpoints are
+arriving (one within :data:`SETPOINT_FRESH_S`); without any for COM_OF_LOSS_T the vehicle goes to Hold.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from ...mavlink.px4_modes import FlightMode
+from ..attitude_offboard import AttitudeTarget, integrate_rates, max_thrust
+from .events import denied
+from .task import FlightTask
+
+__all__ = ["PositionSetpoint", "OffboardTask", "SETPOINT_FRESH_S"]
+
+M = mavlink
+SETPOINT_FRESH_S = 0.5    # wall s: an offboard setpoint this recent means "streaming" (entry condition)
+
+Vec2 = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class PositionSetpoint:
+    """One offboard target in absolute local NED (m, m/s, m/s², rad, rad/s); None: not given."""
+
+    pos_xy: Vec2 | None = None
+    pos_z: float | None = None
+    vel_xy: Vec2 | None = None
+    vel_z: float | None = None
+    accel: tuple[float, float, float] | None = None
+    yaw: float | None = None
+    yaw_rate: float | None = None
+
+
+class OffboardTask(FlightTask):
+    """OFFBOARD (module docstring)."""
+
+    def __init__(self, ap):
+        super().__init__(ap)
+        self.sp: PositionSetpoint | None = None
+        self.sp_wall = -math.inf
+        self.att: AttitudeTarget | None = None
+        self.att_wall = -math.inf
+        self.att_active = False
+
+    # ---- inputs --------------------------------------------------------------------------------------------------
+    def fresh(self) -> bool:
+        """A setpoint of either kind arrived within :data:`SETPOINT_FRESH_S` (wall)."""
+        return self.ap.wall - max(self.sp_wall, self.att_wall) <= SETPOINT_FRESH_S
+
+    def position(self, wall: float, sp: PositionSetpoint) -> None:
+        """A new position/velocity setpoint (applied at once in Offboard, armed)."""
+        self.sp = sp
+        self.sp_wall = wall
+        if self.ap.mode == FlightMode.OFFBOARD and self.ap.armed:
+            self.enter()
+
+    def attitude(self, wall: float, tgt: AttitudeTarget) -> None:
+        """A new attitude target (applied at once in Offboard, armed)."""
+        self.att = tgt
+        self.att_wall = wall
+        if self.ap.mode == FlightMode.OFFBOARD and self.ap.armed:
+            self._apply_attitude()
+
+    # ---- the task ------------------------------------------------------------------------------------------------
+    def can_enter(self) -> str | None:
+        return None if self.fresh() else "Offboard: no setpoints streaming"
+
+    def arm_refusal(self):
+        return None if self.fresh() else denied("Arming denied: no offboard setpoints")
+
+    def _loss_s(self) -> float:
+        return float(self.ap.params["COM_OF_LOSS_T"])
+
+    def enter(self) -> None:
+        ap, sp = self.ap, self.sp
+        if sp is not None and ap.wall - self.sp_wall <= self._loss_s():
+            vel_xy = sp.vel_xy if sp.pos_xy is not None or sp.vel_xy is not None else (0.0, 0.0)
+            vel_z = sp.vel_z if sp.pos_z is not None or sp.vel_z is not None else 0.0
+            ap.setpoints.command(pos_xy=sp.pos_xy, vel_xy=vel_xy, pos_z=sp.pos_z, vel_z=vel_z, yaw=sp.yaw,
+                                 yaw_rate=sp.yaw_rate)
+        else:
+            ap.setpoints.hold_here(ap.state, ap.airborne)
+        if self.att is not None and ap.wall - self.att_wall <= self._loss_s():
+            self._apply_attitude()
+
+    def update(self, dt: float) -> None:
+        ap = self.ap
+        loss = self._loss_s()
+        if self.att_active and self.att is not None and self.att.rates:
+            integrate_rates(self.att, dt, math.radians(float(ap.params["MPC_TILTMAX_AIR"])))
+            self._apply_attitude()
+        if self.att_active and ap.wall - self.att_wall > loss:
+            self.leave()
+        if ap.wall - max(self.sp_wall, self.att_wall) > loss:
+            ap.events.say("Offboard setpoints lost: Hold", M.MAV_SEVERITY_WARNING)
+            ap.commander.switch(FlightMode.HOLD)
+
+    def leave(self) -> None:
+        """Release the attitude override (back to the position loops)."""
+        if self.att_active:
+            self.ap.setpoints.release()
+            self.att_active = False
+
+    def _apply_attitude(self) -> None:
+        """The target into the cascade: attitude override, heading, direct thrust."""
+        tgt, sp = self.att, self.ap.setpoints
+        sp.attitude(tgt.roll, tgt.pitch)
+        if tgt.yaw is not None:
+            sp.command(yaw=tgt.yaw)
+        else:
+            sp.command(yaw_rate=tgt.yaw_rate)
+        if tgt.thrust is None:
+            sp.direct_off()
+        else:
+            sp.direct_force(tgt.thrust * max_thrust(self.ap.loop))
+        self.att_active = True
+
