@@ -6,7 +6,7 @@ import pytest
 
 from test_sitl_protocol import Bench  # noqa: E402  (autopilot + MAVLink vehicle on a fake wall clock)
 
-from fahex_sitl.sitl.vehicle_logic import FlightMode
+from fahex_sitl.sitl.autopilot import FlightMode
 
 M = pytest.importorskip("pymavlink.dialects.v20.common")
 

@@ -17,7 +17,7 @@ from fahex_sitl.model.vehicle import default_vehicle
 from fahex_sitl.sitl.engine import ClosedLoop
 from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame
 from fahex_sitl.sitl.params import build_param_store
-from fahex_sitl.sitl.vehicle_logic import Autopilot
+from fahex_sitl.sitl.autopilot import Autopilot
 from sitl_helpers import test_controllers
 
 pyulog = pytest.importorskip("pyulog")

@@ -33,7 +33,7 @@ from fahex_sitl.mission.files import MissionFileError, PlannedHome, parse_plan, 
 from fahex_sitl.mission.items import Mission, check_plan
 from fahex_sitl.model.vehicle import DEFAULT_VEHICLE_PATH, VehicleConfig
 from fahex_sitl.scenarios.spec import Scenario, load_scenario
-from fahex_sitl.sitl.vehicle_logic import FlightMode
+from fahex_sitl.sitl.autopilot import FlightMode
 from sitl_helpers import MISSIONS
 from test_sitl_protocol import Bench, wp
 

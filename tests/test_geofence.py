@@ -15,7 +15,7 @@ from test_sitl_protocol import Bench, HOME  # noqa: E402  (autopilot + MAVLink v
 from fahex_sitl.mission.items import MissionItem
 from fahex_sitl.sitl.geo import LocalFrame
 from fahex_sitl.sitl.geofence import Geofence, point_in_polygon
-from fahex_sitl.sitl.vehicle_logic import FlightMode
+from fahex_sitl.sitl.autopilot import FlightMode
 
 M = pytest.importorskip("pymavlink.dialects.v20.common")
 

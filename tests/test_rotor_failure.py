@@ -8,7 +8,7 @@ import pytest
 
 from test_sitl_protocol import Bench  # noqa: E402  (the protocol bench: autopilot + MAVLink vehicle, no sockets)
 
-from fahex_sitl.sitl.vehicle_logic import FlightMode
+from fahex_sitl.sitl.autopilot import FlightMode
 
 M = pytest.importorskip("pymavlink.dialects.v20.common")
 

@@ -25,7 +25,7 @@ from fahex_sitl.sitl.engine import ClosedLoop  # noqa: E402
 from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame, parse_home  # noqa: E402
 from fahex_sitl.sitl.mavlink_vehicle import CAPABILITIES, FLIGHT_SW_VERSION, MavlinkVehicle  # noqa: E402
 from fahex_sitl.sitl.params import build_param_store  # noqa: E402
-from fahex_sitl.sitl.vehicle_logic import (  # noqa: E402
+from fahex_sitl.sitl.autopilot import (  # noqa: E402
     Autopilot, FlightMode, mode_from_custom_mode, px4_custom_mode,
 )
 

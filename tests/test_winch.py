@@ -12,7 +12,7 @@ from fahex_sitl.model.vehicle import default_vehicle
 from fahex_sitl.sitl.engine import ClosedLoop
 from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame
 from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
-from fahex_sitl.sitl.vehicle_logic import Autopilot
+from fahex_sitl.sitl.autopilot import Autopilot
 from fahex_sitl.sitl.winch import FLAG, RATE_MAX_M_S, Winch
 from sitl_helpers import test_controllers
 from test_sitl_protocol import Bench, M, of_type

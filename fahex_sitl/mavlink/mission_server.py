@@ -204,9 +204,11 @@ class MissionServer:
         """True while an upload is being received."""
         return self._upload is not None
 
-    def mission_current(self) -> mavlink.MAVLink_mission_current_message:
-        """``MISSION_CURRENT`` for the stored plan, to stream at ~1 Hz."""
-        return mission_current_msg(self.current_seq, len(self.mission), self.mission_state, self.mission_mode)
+    def mission_current(self, seq: int | None = None) -> mavlink.MAVLink_mission_current_message:
+        """``MISSION_CURRENT`` for the stored plan, to stream at ~1 Hz (``seq``: announce that item instead of the
+        current one, e.g. each item an executor passed through within one update)."""
+        seq = self.current_seq if seq is None else seq
+        return mission_current_msg(seq, len(self.mission), self.mission_state, self.mission_mode)
 
     def set_current(self, seq: int) -> tuple[bool, list]:
         """Make ``seq`` the current item (``MISSION_SET_CURRENT``, ``MAV_CMD_DO_SET_MISSION_CURRENT``, executor).
@@ -225,7 +227,7 @@ class MissionServer:
             self._current_seq = int(seq)
         if changed and self.on_current is not None:
             self.on_current(int(seq))
-        return True, [mission_current_msg(seq, n, self.mission_state, self.mission_mode)]
+        return True, [self.mission_current(seq)]
 
     def set_plan(self, plan: Mission) -> tuple[ValidationResult, list]:
         """Replace a plan locally (e.g. loaded from a file at start-up) if it validates.

@@ -7,7 +7,7 @@ Who reads what (docs/mavlink.md):
 - QGroundControl's PX4 plugin needs ``SYS_AUTOSTART ≠ 0`` (else a "parameters missing" dialog) and reads about thirty
   more when its setup pages open (``CAL_*_ID``, ``RC_MAP_*``, ``COM_FLTMODE1…6``, ``NAV_DLL_ACT``, …); they are
   published with plausible simulator values. ``_HASH_CHECK`` is deliberately absent.
-- The autopilot (:mod:`fahex_sitl.sitl.vehicle_logic`) reads the ``MPC_*``, ``NAV_*``, ``RTL_*``, ``COM_*`` and
+- The autopilot (:mod:`fahex_sitl.sitl.autopilot`) reads the ``MPC_*``, ``NAV_*``, ``RTL_*``, ``COM_*`` and
   ``MIS_*`` values at every update, and applies ``SIM_*``/``FAH_*`` changes to the closed loop when the store's
   revision changes; the daemon applies ``SIM_SPEEDUP``.
 

@@ -212,6 +212,10 @@ class Autopilot:
         """A typed offboard position/velocity setpoint (:mod:`.offboard`)."""
         self.offboard.position(wall, sp)
 
+    def offboard_attitude(self, wall: float, tgt: AO.AttitudeTarget) -> None:
+        """A typed attitude target (:func:`fahex_sitl.sitl.attitude_offboard.parse` reads SET_ATTITUDE_TARGET)."""
+        self.offboard.attitude(wall, tgt)
+
     def position_target(self, wall: float, frame: int, type_mask: int, pos, vel, yaw: float,
                         yaw_rate: float) -> bool:
         """SET_POSITION_TARGET_LOCAL_NED (pos in m) or, already converted to local NED, _GLOBAL_INT, as the MAVLink
@@ -300,7 +304,7 @@ class Autopilot:
         self.commander.apply(self.battery_monitor.check(self.params, self.battery, self._flying, self.mode))
         self.detector.update(st, self.armed)
         self.tasks[self.mode].update(dt)
-        self.manual.update_loss()
+        self.commander.apply(self.manual.check_loss())
         self.commander.apply(self.link_monitor.check(self.params, wall, self._flying))
         self.commander.apply(self.fence_monitor.check(self.params, st.pos_ned, self.home_ned, self._flying))
         self.commander.auto_disarm()
@@ -308,32 +312,5 @@ class Autopilot:
         self.detector.update_state(task.taking_off, task.landing)
         return self.drain_events()
 
-    # ---- the names the task modules and older callers use ----------------------------------------------------------
-    _t = property(lambda self: self.t)
-    _wall = property(lambda self: self.wall)
-    _speed_h = property(lambda self: self.setpoints.speed_h)
-    _att = property(lambda self: self.offboard.att)
-
-    def _say(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
-        self.events.say(text, severity)
-
-    def _emit(self, ev) -> None:
-        self.events.emit(ev)
-
-    def _set_mode(self, mode: FlightMode, announce: bool = True) -> None:
-        self.commander.switch(mode, announce)
-
-    def _command(self, **targets) -> None:
-        self.setpoints.command(**targets)
-
-    def _hold_here(self) -> None:
-        self.setpoints.hold_here(self.state, self.airborne)
-
-    def _ground_idle(self) -> None:
-        self.setpoints.ground_idle(self.state)
-
-    def _reset_reference(self) -> None:
-        self.setpoints.reset_reference()
-
-    def _set_speed(self, speed: float) -> None:
-        self.setpoints.set_speed(speed)
+    # ---- the names older callers use ----------------------------------------------------------------------------
+    _att = property(lambda self: self.offboard.att, doc="The latest attitude target (offboard).")

@@ -63,7 +63,7 @@ class FollowTask(FlightTask):
         else:
             prev = self.pos.copy()
             self.pos = self.pos + (1.0 - rs) * (meas - self.pos)
-        t = self.ap._t
+        t = self.ap.t
         if v.shape == (3,) and np.all(np.isfinite(v)):
             self.vel = v
         elif prev is not None and self._last_t is not None and t > self._last_t:
@@ -75,7 +75,7 @@ class FollowTask(FlightTask):
             self.course = math.atan2(self.vel[1], self.vel[0])
         self.last_wall = wall
         if self._lost_said and self.ap.mode == FlightMode.FOLLOW_TARGET:
-            self.ap._say("Follow target: target regained")
+            self.ap.events.say("Follow target: target regained")
         self._lost_said = False
         return True
 
@@ -92,21 +92,21 @@ class FollowTask(FlightTask):
         return None if self.ap.airborne else "Follow target: not flying"
 
     def enter(self) -> None:
-        self.ap._hold_here()
+        self.ap.setpoints.hold_here(self.ap.state, self.ap.airborne)
         self._lost_said = False
 
     def leave(self) -> None:
-        self.ap._set_speed(float(self.ap.params["MPC_XY_CRUISE"]))
+        self.ap.setpoints.set_speed(float(self.ap.params["MPC_XY_CRUISE"]))
 
     def update(self, dt: float) -> None:
         ap = self.ap
         if not (ap.armed and ap.airborne):
             return
-        if self.pos is None or ap._wall - self.last_wall > TARGET_TIMEOUT_S:
+        if self.pos is None or ap.wall - self.last_wall > TARGET_TIMEOUT_S:
             if not self._lost_said:
                 self._lost_said = True
-                ap._say("Follow target: no target, holding", M.MAV_SEVERITY_WARNING)
-                ap._hold_here()
+                ap.events.say("Follow target: no target, holding", M.MAV_SEVERITY_WARNING)
+                ap.setpoints.hold_here(ap.state, ap.airborne)
             return
         st = ap.state
         sp = self.follow_point()
@@ -118,7 +118,7 @@ class FollowTask(FlightTask):
         n = float(np.linalg.norm(cmd_v))
         if n > vmax:
             cmd_v *= vmax / n
-        ap._set_speed(max(vmax, 0.5))
+        ap.setpoints.set_speed(max(vmax, 0.5))
         to_target = self.pos[:2] - st.pos_ned[:2]
         yaw = math.atan2(to_target[1], to_target[0]) if np.linalg.norm(to_target) > 0.5 else None
-        ap._command(vel_xy=cmd_v, pos_z=float(min(sp[2], ap.home_ned[2] - 1.0)), yaw=yaw)
+        ap.setpoints.command(vel_xy=cmd_v, pos_z=float(min(sp[2], ap.home_ned[2] - 1.0)), yaw=yaw)

@@ -32,6 +32,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from ...mavlink.px4_modes import MANUAL_MODES, FlightMode
 from .. import attitude_offboard as AO
+from .failsafe import FailsafeAction
 from .task import FlightTask
 
 __all__ = ["Sticks", "ManualTask", "expo_deadzone"]
@@ -72,7 +73,7 @@ class Sticks:
         self._gesture_done = False
 
     def fresh(self) -> bool:
-        return self.seen and self.ap._wall - self.last_wall <= float(self.ap.params["COM_RC_LOSS_T"])
+        return self.seen and self.ap.wall - self.last_wall <= float(self.ap.params["COM_RC_LOSS_T"])
 
     def input(self, wall: float, x: int, y: int, z: int, r: int) -> None:
         """One MANUAL_CONTROL (raw fields)."""
@@ -83,7 +84,7 @@ class Sticks:
         if self.lost:
             self.lost = False
             self.ap.failsafe = False
-            self.ap._say("Manual control regained")
+            self.ap.events.say("Manual control regained")
         self._gestures(wall)
 
     def centred(self) -> bool:
@@ -114,7 +115,7 @@ class Sticks:
         self._gesture_done = True
         if g == "arm" and not ap.armed:
             if ap.mode not in MANUAL_MODES:
-                ap._say("Not arming: switch to a manual mode first", M.MAV_SEVERITY_CRITICAL)
+                ap.events.say("Not arming: switch to a manual mode first", M.MAV_SEVERITY_CRITICAL)
                 return
             v = ap.arm()
         elif g == "disarm" and ap.armed:
@@ -122,31 +123,27 @@ class Sticks:
         else:
             return
         if not v.ok:
-            ap._say(v.text, M.MAV_SEVERITY_CRITICAL)
+            ap.events.say(v.text, M.MAV_SEVERITY_CRITICAL)
 
-    def update_loss(self) -> None:
-        """RC-loss failsafe (called at every autopilot update)."""
+    def check_loss(self) -> FailsafeAction | None:
+        """RC-loss failsafe (at every autopilot update): the action NAV_RCL_ACT asks for, once per loss."""
         ap = self.ap
         if not self.seen or self.lost or self.fresh():
-            return
+            return None
         self.lost = True
+        warn = FailsafeAction("Manual control lost", M.MAV_SEVERITY_WARNING, latch=False)
         if not (ap.armed and ap.airborne):
-            ap._say("Manual control lost", M.MAV_SEVERITY_WARNING)
-            return
+            return warn
         act = int(ap.params["NAV_RCL_ACT"])
         if int(ap.params["COM_RCL_EXCEPT"]) & _RCL_EXCEPT_BITS.get(ap.mode, 0) or act == 0:
-            ap._say("Manual control lost", M.MAV_SEVERITY_WARNING)
-            return
-        ap.failsafe = True
+            return warn
         if act in (5, 6):
             what = "Terminate" if act == 5 else "Disarm"
-            ap._say(f"Failsafe: manual control lost, {what}", M.MAV_SEVERITY_EMERGENCY)
-            ap.disarm(force=True, reason="manual control lost")
-            return
+            return FailsafeAction(f"Failsafe: manual control lost, {what}", M.MAV_SEVERITY_EMERGENCY,
+                                  terminate="manual control lost")
         target = _RCL_TARGETS.get(act, FlightMode.HOLD)
-        ap._say(f"Failsafe: manual control lost, {target.value}", M.MAV_SEVERITY_CRITICAL)
-        if ap.mode != target or target == FlightMode.HOLD:
-            ap._set_mode(target)
+        return FailsafeAction(f"Failsafe: manual control lost, {target.value}", mode=target,
+                              reenter=target == FlightMode.HOLD)
 
 
 class ManualTask(FlightTask):
@@ -172,7 +169,7 @@ class ManualTask(FlightTask):
     def enter(self) -> None:
         self._xy_moving = self._z_moving = self._yaw_moving = False
         self._on_ground_idle = not self.ap.airborne
-        self.ap._hold_here()
+        self.ap.setpoints.hold_here(self.ap.state, self.ap.airborne)
 
     def leave(self) -> None:
         self.ap.setpoints.release()
@@ -201,19 +198,19 @@ class ManualTask(FlightTask):
         ap = self.ap
         st = ap.state
         if not ap.airborne and t <= 0.0:
-            ap._ground_idle()
+            ap.setpoints.ground_idle(ap.state)
             ap.setpoints.release()
             self._on_ground_idle = True
             return False
         if self._on_ground_idle:
-            ap._reset_reference()
+            ap.setpoints.reset_reference()
             self._on_ground_idle = False
         if t != 0.0:
             lim = float(ap.params["MPC_Z_VEL_MAX_UP"] if t > 0 else ap.params["MPC_Z_VEL_MAX_DN"])
-            ap._command(vel_z=-t * lim)
+            ap.setpoints.command(vel_z=-t * lim)
             self._z_moving = True
         elif self._z_moving:
-            ap._command(pos_z=float(st.pos_ned[2] + st.vel_ned[2] * abs(st.vel_ned[2]) / 2.0))
+            ap.setpoints.command(pos_z=float(st.pos_ned[2] + st.vel_ned[2] * abs(st.vel_ned[2]) / 2.0))
             self._z_moving = False
         return True
 
@@ -230,7 +227,7 @@ class ManualTask(FlightTask):
             vmax = min(float(p["MPC_VEL_MANUAL"]), float(p["MPC_XY_VEL_MAX"]))
             cy, sn = math.cos(ap.state.yaw), math.sin(ap.state.yaw)
             ap.setpoints.speed_limit(vmax)
-            ap._command(vel_xy=(vmax * (cy * sx - sn * sy), vmax * (sn * sx + cy * sy)))
+            ap.setpoints.command(vel_xy=(vmax * (cy * sx - sn * sy), vmax * (sn * sx + cy * sy)))
             self._xy_moving = True
         elif self._xy_moving:
             ap.setpoints.command(pos_xy=ap.setpoints.braking_point(ap.state))
@@ -256,8 +253,8 @@ class ManualTask(FlightTask):
     def _yaw(self, y: float) -> None:
         ap = self.ap
         if y != 0.0:
-            ap._command(yaw_rate=y * math.radians(float(ap.params["MPC_MAN_Y_MAX"])))
+            ap.setpoints.command(yaw_rate=y * math.radians(float(ap.params["MPC_MAN_Y_MAX"])))
             self._yaw_moving = True
         elif self._yaw_moving or not ap.setpoints.yaw_mode_heading:
-            ap._command(yaw=ap.state.yaw)
+            ap.setpoints.command(yaw=ap.state.yaw)
             self._yaw_moving = False

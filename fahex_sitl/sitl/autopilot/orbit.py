@@ -101,8 +101,8 @@ class OrbitTask(FlightTask):
         self.initial_heading = st.yaw
         self.approach = True
         if ap.mode != FlightMode.ORBIT:
-            ap._set_mode(FlightMode.ORBIT)
-        ap._say(f"Orbit: radius {r:.1f} m, {v:.1f} m/s {'clockwise' if clockwise else 'counter-clockwise'}")
+            ap.commander.switch(FlightMode.ORBIT)
+        ap.events.say(f"Orbit: radius {r:.1f} m, {v:.1f} m/s {'clockwise' if clockwise else 'counter-clockwise'}")
         return Verdict(M.MAV_RESULT_ACCEPTED)
 
     # ---- the mode ------------------------------------------------------------------------------------------------
@@ -122,7 +122,7 @@ class OrbitTask(FlightTask):
 
     def leave(self) -> None:
         self.center = None
-        self.ap._set_speed(float(self.ap.params["MPC_XY_CRUISE"]))
+        self.ap.setpoints.set_speed(float(self.ap.params["MPC_XY_CRUISE"]))
 
     def update(self, dt: float) -> None:
         ap = self.ap
@@ -134,31 +134,31 @@ class OrbitTask(FlightTask):
         u = rel / d if d > 1e-6 else np.array([1.0, 0.0])
         if self.approach:
             target = self.center + u * self.radius
-            ap._set_speed(float(ap.params["MPC_XY_CRUISE"]))
-            ap._command(pos_xy=target, pos_z=self.z, yaw=math.atan2(-u[1], -u[0]) if d > 1e-6 else st.yaw)
+            ap.setpoints.set_speed(float(ap.params["MPC_XY_CRUISE"]))
+            ap.setpoints.command(pos_xy=target, pos_z=self.z, yaw=math.atan2(-u[1], -u[0]) if d > 1e-6 else st.yaw)
             if abs(d - self.radius) < APPROACH_DONE_M:
                 self.approach = False
             return
         vel = np.array([-u[1], u[0]]) * self.v + (self.radius - d) * u
-        ap._set_speed(max(abs(self.v) * 1.5, 0.5))
-        ap._command(vel_xy=vel, pos_z=self.z)
+        ap.setpoints.set_speed(max(abs(self.v) * 1.5, 0.5))
+        ap.setpoints.command(vel_xy=vel, pos_z=self.z)
         self._yaw(u)
 
     def _yaw(self, u: np.ndarray) -> None:
         ap = self.ap
         m = self.yaw_mode
         if m == 1:
-            ap._command(yaw=self.initial_heading)
+            ap.setpoints.command(yaw=self.initial_heading)
         elif m == 2:
-            ap._command(yaw_rate=0.0)
+            ap.setpoints.command(yaw_rate=0.0)
         elif m == 3:
             s = 1.0 if self.v > 0 else -1.0
-            ap._command(yaw=math.atan2(s * u[0], -s * u[1]))
+            ap.setpoints.command(yaw=math.atan2(s * u[0], -s * u[1]))
         elif m == 4:
             yaw = ap.manual.values()[3]
-            ap._command(yaw_rate=yaw * math.radians(float(ap.params["MPC_MAN_Y_MAX"])))
+            ap.setpoints.command(yaw_rate=yaw * math.radians(float(ap.params["MPC_MAN_Y_MAX"])))
         else:
-            ap._command(yaw=math.atan2(-u[1], -u[0]))
+            ap.setpoints.command(yaw=math.atan2(-u[1], -u[0]))
 
     # ---- telemetry -----------------------------------------------------------------------------------------------
     def status(self, now: float, time_usec: int):
