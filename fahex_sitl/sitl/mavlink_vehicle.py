@@ -307,7 +307,6 @@ class MavlinkVehicle:
         self.on_dropped: Callable[[list], None] | None = None   # sees what the lost signal drops (a console)
         self._peer_link: dict[tuple[int, int], int] = {}
         self._cmd_cache: dict[tuple, tuple[float, int]] = {}
-        self._syncing = False
         self._mc_key: tuple | None = None
         self.file_services = None   # FileServices (flight logs, MAVFTP), set by the daemon
         self._producers: dict[int, Callable[[float], Any]] = {
@@ -447,14 +446,10 @@ class MavlinkVehicle:
             elif isinstance(ev, ItemReached):
                 out.append(Out(None, M.MAVLink_mission_item_reached_message(ev.seq)))
             elif isinstance(ev, CurrentItem):
-                self._syncing = True
-                try:
-                    ok, msgs = self.mission_server.set_current(ev.seq)
-                finally:
-                    self._syncing = False
+                if ev.seq < len(self.mission_server.mission):
+                    out.append(Out(None, self.mission_server.mission_current(ev.seq)))
                 self.mission_server.mission_state = self.ap.mission_state
                 self.mission_server.mission_mode = self._mission_mode()
-                out += [Out(None, m) for m in msgs if m.get_type() == "MISSION_CURRENT"]
             elif isinstance(ev, (ModeChanged, ArmedChanged)):
                 hb = True
             elif isinstance(ev, HomeChanged):
@@ -486,8 +481,7 @@ class MavlinkVehicle:
             self.ap.set_fence(plan)
 
     def _on_current(self, seq: int) -> None:
-        if not self._syncing:
-            self.ap.set_current(seq)
+        self.ap.set_current(seq)
 
     # ---- handlers ------------------------------------------------------------------------------------------------
     def _for_us(self, msg: Any) -> bool:
@@ -794,12 +788,7 @@ class MavlinkVehicle:
         v = self.ap.set_current(seq, reset)
         if not v.ok:
             return v, []
-        self._syncing = True
-        try:
-            _, msgs = self.mission_server.set_current(self.ap.current_seq)
-        finally:
-            self._syncing = False
-        return v, [Out(None, m) for m in msgs]
+        return v, [Out(None, self.mission_server.mission_current())]
 
     def _cmd_set_message_interval(self, c: _Cmd, now: float, link: int):
         if not (_finite(c.p[0]) and _finite(c.p[1])):
