@@ -36,12 +36,12 @@ Download (vehicle → GCS)
 Clear, set current
     ``MISSION_CLEAR_ALL(type)`` (``MAV_MISSION_TYPE_ALL`` clears all three) → ``MISSION_ACK(ACCEPTED)``.
     ``MISSION_SET_CURRENT(seq)`` → broadcast ``MISSION_CURRENT``; an invalid seq → ``STATUSTEXT``, no change.
-    :meth:`MissionServer.set_current` is the same for ``MAV_CMD_DO_SET_MISSION_CURRENT`` and for the executor.
+    :meth:`MissionServer.set_current` is the same for a caller without the message; with an executor attached it
+    only checks ``seq`` and hands it to ``on_current`` (the executor owns the current item).
 Plan types
     MISSION (0), FENCE (1) and RALLY (2) are stored as three independent plans (the accepted fence is the
     geofence the vehicle checks; an empty fence/rally plan answers ``MISSION_COUNT(0)``, which is what QGC expects on
-    connect). Any other
-    ``mission_type`` → ``MAV_MISSION_UNSUPPORTED``. Partial lists → ``MAV_MISSION_UNSUPPORTED``.
+    connect). Any other ``mission_type`` → ``MAV_MISSION_UNSUPPORTED``. Partial lists → ``MAV_MISSION_UNSUPPORTED``.
 Addressing
     Requests are accepted when ``target_system`` is ours or 0 and ``target_component`` is ours or 0
     (MAVProxy sends its first messages to 0:0); anything else is ignored.
@@ -211,7 +211,7 @@ class MissionServer:
         return mission_current_msg(seq, len(self.mission), self.mission_state, self.mission_mode)
 
     def set_current(self, seq: int) -> tuple[bool, list]:
-        """Make ``seq`` the current item (``MISSION_SET_CURRENT``, ``MAV_CMD_DO_SET_MISSION_CURRENT``, executor).
+        """Make ``seq`` the current item (``MISSION_SET_CURRENT``); with an executor attached, ``on_current`` tells it.
 
         Returns
         -------
