@@ -12,7 +12,7 @@ import pytest
 
 from fahex_sitl.control import layout as CL
 from fahex_sitl.sitl import attitude_offboard as AO
-from fahex_sitl.sitl.manual import expo_deadzone
+from fahex_sitl.sitl.autopilot.manual import expo_deadzone
 from test_sitl_protocol import Bench, FlightMode, M, of_type
 
 
