@@ -70,7 +70,7 @@ def build_param_store(vehicle: VehicleConfig, *, sysid: int, speedup: float, con
     d("CAL_MAG0_ID", INT32, 197388, description="simulated magnetometer device id", on_change=ro)
     d("CAL_MAG1_ID", INT32, 0, description="second magnetometer (none)", on_change=ro)
     d("CAL_MAG2_ID", INT32, 0, description="third magnetometer (none)", on_change=ro)
-    # ---- RC: no radio in the SITL; a MAVLink joystick (MANUAL_CONTROL) flies the manual modes (sitl/autopilot/manual.py)
+    # ---- RC: no radio in the SITL; a MAVLink joystick (MANUAL_CONTROL) flies the manual modes (autopilot/manual.py)
     d("COM_RC_IN_MODE", INT32, 3, min=0, max=4,
       description="stick input: 0 RC only (none here: MANUAL_CONTROL ignored), 1 joystick, 2/3 RC or joystick "
                   "(PX4 default 3), 4 disabled (MANUAL_CONTROL ignored)")
