@@ -23,7 +23,7 @@ from fahex_sitl.sitl.clock import BootClock, Pacer, chunk_ticks  # noqa: E402
 from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame, parse_home  # noqa: E402
 from fahex_sitl.sitl.mavlink_vehicle import CAPABILITIES, FLIGHT_SW_VERSION  # noqa: E402
 from fahex_sitl.sitl.stack import build_stack  # noqa: E402
-from fahex_sitl.sitl.vehicle_logic import (  # noqa: E402
+from fahex_sitl.sitl.autopilot import (  # noqa: E402
     FlightMode, mode_from_custom_mode, px4_custom_mode,
 )
 
