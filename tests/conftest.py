@@ -11,10 +11,25 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 _SHARED_FIXTURES = ("redesign", "cascade", "analyzed")
 
 
+#: The longest work first (measured CPU seconds in a whole-suite run on the 2-core machine: the analyze fixture
+#: ~100, the design fixture ~35, the Dask cluster pair ~35, the 200-draw Monte Carlo ~35, the fuzzers ~25 each):
+#: pytest-xdist hands out tests in collection order, so a long group that came last would run alone at the end
+#: while the other worker idles.
+_LONGEST_FIRST = ("tests/test_mu.py", "tests/test_design.py", "tests/test_campaign.py",
+                  "tests/test_scenarios.py::test_monte_carlo_200_draws", "tests/test_fuzz.py",
+                  "tests/test_link_faults.py")
+
+
+def _rank(item) -> int:
+    return next((i for i, prefix in enumerate(_LONGEST_FIRST) if item.nodeid.startswith(prefix)),
+                len(_LONGEST_FIRST))
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if any(name in item.fixturenames for name in _SHARED_FIXTURES):
             item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}.shared"))
+    items.sort(key=_rank)     # stable: each module keeps its own order
 
 
 def pytest_sessionstart(session):
