@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .hinfnorm import _local_peaks
+from .problem import free_mask
 
 __all__ = ["PoleRegion", "epigraph_descent", "EpigraphResult"]
 
@@ -80,16 +81,6 @@ class EpigraphResult:
     pole_margin: float    # largest pole-constraint value over the constrained models (<= 0: inside)
     iterations: int       # SLSQP iterations, summed over the grid refinements
     status: str
-
-
-def _free_mask(lam: NDArray, fixed: NDArray) -> NDArray:
-    """The closed-loop eigenvalues that are not fixed modes (each fixed mode claims its nearest eigenvalue)."""
-    free = np.ones(lam.size, bool)
-    for fm in fixed:
-        d = np.abs(lam - fm)
-        d[~free] = np.inf
-        free[int(np.argmin(d))] = False
-    return free
 
 
 def _pole_rows(lam: NDArray, dlam: NDArray, alpha: NDArray, beta: NDArray, wmax: NDArray) -> tuple[NDArray, NDArray]:
@@ -170,7 +161,7 @@ class _Model:
             s2 = np.maximum(s2, 1e-300)
             vals.append(0.5 * np.log(s2))
             grads.append((G.reshape(w.size, -1) @ Jf.T) / (2.0 * s2)[:, None])
-        free = _free_mask(lam, p.fixed)
+        free = free_mask(lam, p.fixed)
         lf = lam[free]
         CV = C2a @ V[:, free]          # (nk+ny, nf)
         WB = Vi[free] @ B2a            # (nf, nk+nu)
@@ -234,7 +225,7 @@ class _PoleStack:
         if not np.all(np.isfinite(Vi)) or np.abs(Vi).max() * np.abs(V).max() > 1e10:
             return None
         m, n = lam.shape
-        free = np.stack([_free_mask(lam[k], self.fixed[k]) for k in range(m)])
+        free = np.stack([free_mask(lam[k], self.fixed[k]) for k in range(m)])
         Jf = self.structure.jacobian(theta).reshape(self.structure.n_params, -1)
         CV = self.C2 @ V           # (m, nk+ny, n)
         WB = Vi @ self.B2          # (m, n, nk+nu)
