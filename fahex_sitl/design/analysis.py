@@ -19,7 +19,7 @@ from .loops import GeneralizedPlant
 from .lti import StateSpace
 
 __all__ = ["LoopClosure", "close_loop", "sensitivities", "bandwidth", "bandwidth_t", "lateral_wiring", "loop_margins", "damping",
-           "CascadeModes", "cascade_modes"]
+           "CascadeModes", "cascade_modes", "controller_maps", "LOOP_NAMES"]
 
 
 @dataclass(frozen=True)
@@ -199,6 +199,53 @@ def lateral_wiring(u_gui: np.ndarray, lateral_mode: str, mass: float, g: float
     return fx, fy, e_rp
 
 
+LOOP_NAMES = ("thrust", "guidance", "rollpitch", "yaw")
+
+
+def controller_maps(mats: dict, n_all: int, mass: float, g: float, lateral_mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """The four controllers around the hover cascade as linear maps of ``x = [x12, f6, x_c]`` (references zero).
+
+    ``mats[name] = (A, B, C, D)``: a loop's controller, continuous or discrete; ``x_c`` stacks their states in the
+    order of :data:`LOOP_NAMES`. The errors are those of the runtime (position errors −x, rates +ẋ, in the signal
+    order of ``control/artifact.py`` ``CASCADE_SIGNALS``). Returns the commanded wrench
+    ``[F_x, F_y, F_z, τ_x, τ_y, τ_z]`` (6, n_all) and the controller state equations (n_c, n_all): ``ẋ_c`` (or
+    ``x_c[k+1]``) ``= ctrl @ x``.
+    """
+    orders = [mats[n][0].shape[0] for n in LOOP_NAMES]
+    offs = np.cumsum([0] + orders)
+
+    def e_rows(idx_sign):
+        e = np.zeros((len(idx_sign), n_all))
+        for r, (i, sgn) in enumerate(idx_sign):
+            e[r, i] = sgn
+        return e
+
+    e_maps = {"thrust": e_rows([(2, -1.0), (5, 1.0)]),
+              "guidance": e_rows([(0, -1.0), (1, -1.0), (3, 1.0), (4, 1.0)]),
+              "yaw": e_rows([(8, -1.0), (11, 1.0)])}
+
+    def out_map(name):
+        _, _, c, d = mats[name]
+        k = LOOP_NAMES.index(name)
+        u = d @ e_maps[name]
+        u[:, 18 + offs[k]:18 + offs[k + 1]] += c
+        return u
+
+    u_thr = out_map("thrust")
+    u_gui = out_map("guidance")
+    fx, fy, e_maps["rollpitch"] = lateral_wiring(u_gui, lateral_mode, mass, g)
+    u_rp = out_map("rollpitch")
+    u_yaw = out_map("yaw")
+    w_cmd = np.vstack([fx, fy, u_thr[0], u_rp[0], u_rp[1], u_yaw[0]])
+    ctrl = np.zeros((offs[-1], n_all))
+    for k, name in enumerate(LOOP_NAMES):
+        a, b, _, _ = mats[name]
+        r0, r1 = offs[k], offs[k + 1]
+        ctrl[r0:r1] = b @ e_maps[name]
+        ctrl[r0:r1, 18 + r0:18 + r1] += a
+    return w_cmd, ctrl
+
+
 def _zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     n, m = a.shape[0], b.shape[1]
     big = np.zeros((n + m, n + m))
@@ -237,54 +284,14 @@ def cascade_modes(vehicle, artifacts: dict, *, lateral_mode: str = "paper",
     b[12:, :] = np.diag(1.0 / tau) @ minv
     dt = artifacts["thrust"].dt
     phi, gam = _zoh(a, b, dt)
-    m = vehicle.mass * 1.0  # the controller's model of the mass (nominal)
-    g = vehicle.gravity
-    names = ("thrust", "guidance", "rollpitch", "yaw")
-    orders = [artifacts[n].A.shape[0] for n in names]
-    offs = np.cumsum([0] + orders)
-    nc = offs[-1]
-    # measurement from the 12 rigid states: [x y z vx vy vz phi theta psi p q r]
-    sel = np.zeros((12, 18))
-    sel[:, :12] = np.eye(12)
-    # error vectors as linear maps of the plant state (references zero)
-    e_thr = np.zeros((2, 18))
-    e_thr[0, 2] = -1.0
-    e_thr[1, 5] = 1.0
-    e_gui = np.zeros((4, 18))
-    e_gui[0, 0] = -1.0
-    e_gui[1, 1] = -1.0
-    e_gui[2, 3] = 1.0
-    e_gui[3, 4] = 1.0
-    e_yaw = np.zeros((2, 18))
-    e_yaw[0, 8] = -1.0
-    e_yaw[1, 11] = 1.0
-    n_all = 18 + nc
-    # each controller output as  u = Ux @ [x; xc]
-    def out_map(name, e_map_full):
-        art = artifacts[name]
-        k = names.index(name)
-        ux = art.D @ e_map_full
-        ux[:, 18 + offs[k]:18 + offs[k + 1]] += art.C
-        return ux
-
-    def pad(e):
-        return np.hstack([e, np.zeros((e.shape[0], nc))])
-
-    u_thr = out_map("thrust", pad(e_thr))
-    u_gui = out_map("guidance", pad(e_gui))
-    fx, fy, e_rp = lateral_wiring(u_gui, lateral_mode, m, g)
-    u_rp = out_map("rollpitch", e_rp)
-    u_yaw = out_map("yaw", pad(e_yaw))
-    w_cmd = np.vstack([fx, fy, u_thr[0], u_rp[0], u_rp[1], u_yaw[0]])  # (6, n_all)
-    big = np.zeros((n_all, n_all))
+    # the controllers keep their model of the mass (nominal)
+    mats = {n: (artifacts[n].A, artifacts[n].B, artifacts[n].C, artifacts[n].D) for n in LOOP_NAMES}
+    nc = sum(artifacts[n].A.shape[0] for n in LOOP_NAMES)
+    w_cmd, ctrl = controller_maps(mats, 18 + nc, vehicle.mass, vehicle.gravity, lateral_mode)
+    big = np.zeros((18 + nc, 18 + nc))
     big[:18, :18] = phi
     big[:18] += gam @ w_cmd
-    e_maps = {"thrust": pad(e_thr), "guidance": pad(e_gui), "rollpitch": e_rp, "yaw": pad(e_yaw)}
-    for k, name in enumerate(names):
-        art = artifacts[name]
-        r0, r1 = 18 + offs[k], 18 + offs[k + 1]
-        big[r0:r1] += art.B @ e_maps[name]
-        big[r0:r1, r0:r1] += art.A
+    big[18:] += ctrl
     z = np.linalg.eigvals(big)
     s = np.log(z.astype(complex)) / dt
     return CascadeModes(s, float(np.max(np.abs(z))), lateral_mode)

@@ -33,6 +33,7 @@ from .fullorder import hinfsyn_full
 from .loops import (LOOP_ORDER, GeneralizedPlant, LoopDefinition, PoleSpec, assemble_axes, build_generalized_plant,
                     default_loops, split_axes)
 from .lti import StateSpace
+from .pool import map_in_order, n_workers
 from .structured import Model, PoleRegion, SolverOptions, TunableSS, evaluate, hinfstruct
 
 __all__ = ["LoopDesign", "design_loop", "design_cascade", "discretise", "antiwindup_gain", "write_artifacts",
@@ -419,8 +420,6 @@ def design_cascade(vehicle: VehicleConfig, loops: dict[str, LoopDefinition] | No
     not depend on which worker ran what. ``bar``: a progress bar (``total`` and ``update()``, as tqdm's) advanced
     after each axis.
     """
-    import os
-
     a, b = linearize(vehicle)
     loops = loops or default_loops()
     jobs, owner, mirrors = [], [], {}  # mirrors: index in ``owner`` -> (index of the job it mirrors, signs)
@@ -439,28 +438,19 @@ def design_cascade(vehicle: VehicleConfig, loops: dict[str, LoopDefinition] | No
                 first, first_job = sub, len(jobs) - 1
     n_axes_jobs = len(jobs)
     jobs += [(loops[name], a, b, "full-order", None) for name in LOOP_ORDER]  # the references, in the same pool
-    workers = min(os.cpu_count() or 1, len(jobs)) if workers is None else max(1, int(workers))
+    workers = n_workers(workers, len(jobs))
     import control  # noqa: F401 - imported once here, before the workers fork, not once per worker (about 1.5 s)
 
     if bar is not None:
         bar.total = len(jobs)
         bar.refresh()
-    results = []
-    if workers > 1:
-        import multiprocessing
 
-        with multiprocessing.get_context("fork").Pool(workers) as pool:
-            for r in pool.imap(_synthesise_job, jobs):  # in job order, whatever finishes first
-                results.append(r)
-                if bar is not None:
-                    bar.set_postfix_str(getattr(r, "name", "full-order references"))
-                    bar.update()
-    else:
-        for j in jobs:
-            results.append(_synthesise_job(j))
-            if bar is not None:
-                bar.set_postfix_str(getattr(results[-1], "name", "full-order references"))
-                bar.update()
+    def step(_job, r) -> None:
+        if bar is not None:
+            bar.set_postfix_str(getattr(r, "name", "full-order references"))
+            bar.update()
+
+    results = map_in_order(_synthesise_job, jobs, workers, step)
     fulls = dict(zip(LOOP_ORDER, results[n_axes_jobs:]))
     results = results[:n_axes_jobs]
     parts, it = [], iter(results)

@@ -273,60 +273,61 @@ def _phase_one(terms, theta: NDArray, max_iter: int, depth: float = 1e-2) -> NDA
     return z[:-1] if t is not None and float(np.max(t[2])) < float(np.max(tt[2])) else theta
 
 
-def epigraph_descent(models: Sequence[tuple[object, bool, PoleRegion | None]], theta0: NDArray, *,
-                     max_iter: int = 200, rtol: float = 1e-7, grid_rtol: float = 1e-5, rounds: int = 20,
-                     peak_band: float = 0.2, stab_margin: float = 1e-6, budget: int = 600) -> EpigraphResult:
-    """SQP descent from ``theta0``.
+def _top(z: NDArray) -> float:
+    """SLSQP's objective on z = [θ, s]: s (the log of the epigraph's level t)."""
+    return z[-1]
 
-    Parameters
-    ----------
-    models : sequence of (problem, objective, region)
-        ``problem``: a :class:`structured._Problem` (plant, structure and channels); ``objective``: whether its
-        channel norms enter the criterion; ``region``: its pole constraints (or None: stability only).
-    theta0 : starting parameters (need not be feasible).
-    max_iter : SLSQP iterations per grid round.
-    rtol : SLSQP's tolerance on the objective (log γ), i.e. a relative tolerance on γ.
-    grid_rtol : stop refining when the exact γ exceeds the grid value by less than this (relative).
-    budget : SLSQP iterations allowed over all rounds (a start that needs more is stopped at its best point).
-    """
-    from scipy.optimize import minimize  # lazy: design toolkit only
 
-    ms: list = [_Model(p, obj, reg, stab_margin) for p, obj, reg in models if obj]
-    cons = [(p, reg) for p, obj, reg in models if not obj]
-    groups: dict = {}
-    for p, reg in cons:
-        groups.setdefault((p.aug[0].shape, p.fixed.size, p.D22zero), []).append((p, reg))
-    stacks = []
-    for grp in groups.values():
-        probs = [p for p, _ in grp]
-        if _PoleStack.usable(probs):
-            stacks.append(_PoleStack(probs, [r for _, r in grp], stab_margin))
-        else:
-            ms += [_Model(p, False, r, stab_margin) for p, r in grp]
-    parts_all = ms + stacks
-    npar = theta0.size
-    cache: dict = {}
+def _top_jac(z: NDArray) -> NDArray:
+    g = np.zeros(z.size)
+    g[-1] = 1.0
+    return g
 
-    def terms(th):
-        key = th.tobytes()
-        if key not in cache:
-            cache.clear()
-            parts = [m.terms(th) for m in parts_all]
-            if any(t is None for t in parts):
-                cache[key] = None
+
+class _Epigraph:
+    """The grid problem of one descent: its plants, their terms at the last θ asked for (one-point cache), the
+    exact check, and SLSQP's constraint callbacks on ``z = [θ, s]``."""
+
+    bad = 1e3  # a constraint value that tells SLSQP "far outside" where the loop is ill-posed
+
+    def __init__(self, models: Sequence[tuple[object, bool, PoleRegion | None]], stab_margin: float) -> None:
+        ms: list = [_Model(p, obj, reg, stab_margin) for p, obj, reg in models if obj]
+        groups: dict = {}
+        for p, obj, reg in models:
+            if not obj:
+                groups.setdefault((p.aug[0].shape, p.fixed.size, p.D22zero), []).append((p, reg))
+        stacks = []
+        for grp in groups.values():
+            probs = [p for p, _ in grp]
+            if _PoleStack.usable(probs):
+                stacks.append(_PoleStack(probs, [r for _, r in grp], stab_margin))
             else:
-                cache[key] = (np.concatenate([t[0] for t in parts]), np.vstack([t[1] for t in parts]),
-                              np.concatenate([t[2] for t in parts]), np.vstack([t[3] for t in parts]),
-                              [t[4] for t in parts])
-        return cache[key]
+                ms += [_Model(p, False, r, stab_margin) for p, r in grp]
+        self.parts = ms + stacks
+        self.cache: dict = {}
+        self.n_con = 0
 
-    def exact(th):
+    def terms(self, th: NDArray):
+        """Grid values, their gradients, pole-constraint values, their gradients, and each part's poles at θ."""
+        key = th.tobytes()
+        if key not in self.cache:
+            self.cache.clear()
+            parts = [m.terms(th) for m in self.parts]
+            if any(t is None for t in parts):
+                self.cache[key] = None
+            else:
+                self.cache[key] = (np.concatenate([t[0] for t in parts]), np.vstack([t[1] for t in parts]),
+                                   np.concatenate([t[2] for t in parts]), np.vstack([t[3] for t in parts]),
+                                   [t[4] for t in parts])
+        return self.cache[key]
+
+    def exact(self, th: NDArray):
         """Exact γ over the objective models and the pole margin over all (inf when unstable / ill-posed)."""
-        tt = terms(th)
+        tt = self.terms(th)
         if tt is None:
             return np.inf, np.inf, None
         g, pm, pts = -np.inf, -np.inf, []
-        for m, lam in zip(parts_all, tt[4]):
+        for m, lam in zip(self.parts, tt[4]):
             if isinstance(m, _PoleStack):
                 pm = max(pm, m.margin(lam))
                 continue
@@ -343,36 +344,53 @@ def epigraph_descent(models: Sequence[tuple[object, bool, PoleRegion | None]], t
                 pts.append((m, pt))
         return g, pm, pts
 
-    theta0 = _phase_one(terms, np.asarray(theta0, float), max_iter)
-    x = np.r_[np.asarray(theta0, float), 0.0]
-    t0 = terms(x[:-1])
-    if t0 is None:
-        return EpigraphResult(np.asarray(theta0, float), np.inf, np.inf, np.inf, 0, "ill_posed")
-    x[-1] = float(np.max(t0[0])) + 1e-3 if t0[0].size else 0.0
-
-    def fun(z):
-        return z[-1]
-
-    def fun_jac(z):
-        g = np.zeros(npar + 1)
-        g[-1] = 1.0
-        return g
-
-    bad = 1e3  # a constraint value that tells SLSQP "far outside" where the loop is ill-posed
-
-    def con(z):
-        tt = terms(z[:-1])
+    def con(self, z: NDArray) -> NDArray:
+        tt = self.terms(z[:-1])
         if tt is None:
-            return np.full(n_con, -bad)
+            return np.full(self.n_con, -self.bad)
         return np.r_[z[-1] - tt[0], -tt[2]]
 
-    def con_jac(z):
-        tt = terms(z[:-1])
+    def con_jac(self, z: NDArray) -> NDArray:
+        tt = self.terms(z[:-1])
         if tt is None:
-            return np.zeros((n_con, npar + 1))
+            return np.zeros((self.n_con, z.size))
         return np.vstack([np.hstack([-tt[1], np.ones((tt[1].shape[0], 1))]),
                           np.hstack([-tt[3], np.zeros((tt[3].shape[0], 1))])])
 
+    def solve(self, x: NDArray, max_iter: int, rtol: float):
+        """One grid round of SLSQP from ``x``."""
+        from scipy.optimize import minimize  # lazy: design toolkit only
+
+        tt = self.terms(x[:-1])
+        self.n_con = tt[0].size + tt[2].size
+        return minimize(_top, x, jac=_top_jac, method="SLSQP",
+                        constraints=[{"type": "ineq", "fun": self.con, "jac": self.con_jac}],
+                        options={"maxiter": max_iter, "ftol": rtol})
+
+
+def epigraph_descent(models: Sequence[tuple[object, bool, PoleRegion | None]], theta0: NDArray, *,
+                     max_iter: int = 200, rtol: float = 1e-7, grid_rtol: float = 1e-5, rounds: int = 20,
+                     peak_band: float = 0.2, stab_margin: float = 1e-6, budget: int = 600) -> EpigraphResult:
+    """SQP descent from ``theta0``.
+
+    Parameters
+    ----------
+    models : sequence of (problem, objective, region)
+        ``problem``: a :class:`problem._Problem` (plant, structure and channels); ``objective``: whether its
+        channel norms enter the criterion; ``region``: its pole constraints (or None: stability only).
+    theta0 : starting parameters (need not be feasible).
+    max_iter : SLSQP iterations per grid round.
+    rtol : SLSQP's tolerance on the objective (log γ), i.e. a relative tolerance on γ.
+    grid_rtol : stop refining when the exact γ exceeds the grid value by less than this (relative).
+    budget : SLSQP iterations allowed over all rounds (a start that needs more is stopped at its best point).
+    """
+    ep = _Epigraph(models, stab_margin)
+    theta0 = _phase_one(ep.terms, np.asarray(theta0, float), max_iter)
+    x = np.r_[np.asarray(theta0, float), 0.0]
+    t0 = ep.terms(x[:-1])
+    if t0 is None:
+        return EpigraphResult(np.asarray(theta0, float), np.inf, np.inf, np.inf, 0, "ill_posed")
+    x[-1] = float(np.max(t0[0])) + 1e-3 if t0[0].size else 0.0
     best = None  # (gamma, pole_margin, theta, t)
     iters = 0
     status = "max_rounds"
@@ -380,22 +398,19 @@ def epigraph_descent(models: Sequence[tuple[object, bool, PoleRegion | None]], t
         if iters >= budget:
             status = "budget"
             break
-        tt = terms(x[:-1])
-        n_con = tt[0].size + tt[2].size
-        res = minimize(fun, x, jac=fun_jac, method="SLSQP", constraints=[{"type": "ineq", "fun": con, "jac": con_jac}],
-                       options={"maxiter": min(max_iter, budget - iters), "ftol": rtol})
+        res = ep.solve(x, min(max_iter, budget - iters), rtol)
         iters += int(res.nit)
         z = res.x if np.all(np.isfinite(res.x)) else x
-        g, pm, pts = exact(z[:-1])
+        g, pm, pts = ep.exact(z[:-1])
         feasible = np.isfinite(g) and pm <= 1e-7 * (1.0 + abs(g))  # SLSQP's constraint tolerance
         if feasible and (best is None or g < best[0]):
             best = (g, pm, z[:-1].copy(), float(np.exp(z[-1])))
         if not feasible:
             if best is None and np.isfinite(g) and pts is not None:  # go on from an infeasible but finite point
-                x = np.r_[_phase_one(terms, z[:-1], max_iter), z[-1]]
+                x = np.r_[_phase_one(ep.terms, z[:-1], max_iter), z[-1]]
                 for m, pt in pts:
                     m.refine(pt, peak_band, keep=0.0)
-                cache.clear()
+                ep.cache.clear()
                 continue
             status = "infeasible" if best is None else "left_region"  # the best feasible point is kept
             break
@@ -403,7 +418,7 @@ def epigraph_descent(models: Sequence[tuple[object, bool, PoleRegion | None]], t
             status = "converged"
             break
         added = sum(m.refine(pt, peak_band, keep=0.5 if _round >= 1 else 0.0) for m, pt in pts)
-        cache.clear()
+        ep.cache.clear()
         x = np.r_[z[:-1], np.log(g)]  # restart from the exact value: the grid constraints then hold
         if added == 0:
             status = "grid_stalled"

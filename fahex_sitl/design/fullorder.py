@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .hinfnorm import Channel, channel_norms, hinf_norm
-from .lti import StateSpace, lft_lower, partition, to_control
+from .lti import StateSpace, lft_lower, partition
 
 __all__ = ["FullOrderResult", "hinfsyn_full", "regularise"]
 

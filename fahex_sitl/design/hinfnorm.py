@@ -38,7 +38,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from .lti import StateSpace
+from .lti import StateSpace, freqresp
 
 __all__ = ["hinf_norm", "channel_norms", "sigma_max", "Channel"]
 
@@ -97,23 +97,17 @@ class _FreqEval:
 
     def resp(self, w: NDArray) -> NDArray:
         """:math:`G(j\\omega)`, shape (nw, ny, nu); ``w`` may contain ``inf``."""
+        if not self.modal:
+            return freqresp(self.A, self.B, self.C, self.D, w)
         D = self.D
-        n = self.A.shape[0]
         out = np.empty((w.size, *D.shape), dtype=complex)
         out[:] = D
-        if n == 0:
-            return out
         fin = np.isfinite(w)
         wf = w[fin] if not fin.all() else w
         if wf.size == 0:
             return out
-        if self.modal:
-            r = 1.0 / (1j * wf[:, None] - self.lam[None, :])  # (nw, n)
-            G = (r @ self.M).reshape(wf.size, *D.shape)
-        else:
-            M = (1j * wf)[:, None, None] * np.eye(n) - self.A
-            X = np.linalg.solve(M, np.broadcast_to(self.B.astype(complex), (wf.size, n, self.B.shape[1])))
-            G = self.C @ X
+        r = 1.0 / (1j * wf[:, None] - self.lam[None, :])  # (nw, n)
+        G = (r @ self.M).reshape(wf.size, *D.shape)
         if fin.all():
             out += G
         else:
@@ -358,75 +352,22 @@ def _local_peaks(
     -------
     list of (omega, sigma)
     """
-    A, D = ev.A, ev.D
     peaks = [(float(w_top), float(g_top))]
-    n = A.shape[0]
-    if n == 0:
+    if ev.A.shape[0] == 0:
         return peaks
     sD = ev.sD
     if sD >= level and np.isfinite(w_top):
         peaks.append((np.inf, sD))
-    w = _crossings(A, ev.B, ev.C, D, level, not np.any(D), sD)
-    w = w[w > 0]
-    bounds = np.concatenate([[0.0], w, [np.inf]])
-    lo_b, hi_b = bounds[:-1], bounds[1:]
-    # which intervals lie above the level
-    mid = np.where(np.isfinite(hi_b), 0.5 * (lo_b + hi_b), 0.0)
-    s_mid = ev.sigma(mid[np.isfinite(hi_b)]) if np.isfinite(hi_b).any() else np.zeros(0)
-    above = np.zeros(lo_b.size, bool)
-    above[np.isfinite(hi_b)] = s_mid > level
-    above[-1] = sD > level  # beyond the last crossing sigma stays on the side of sigma(D)
     rho = float(np.max(np.abs(ev.lam))) if ev.lam.size else 1.0
     cand_lo, cand_hi = [], []
-    for a, b in zip(lo_b[above], hi_b[above]):
-        b_eff = b if np.isfinite(b) else max(10.0 * a, 100.0 * rho, 1.0)
-        a_eff = a if a > 0 else 1e-6 * b_eff
-        n_grid = int(np.clip(per_decade * np.log10(b_eff / a_eff), 8, 240))
-        grid = np.concatenate([[a] if a == 0 else [], np.geomspace(a_eff, b_eff, n_grid)])
-        sg = ev.sigma(grid)
-        left = np.r_[-np.inf, sg[:-1]]
-        right = np.r_[sg[1:], -np.inf]
-        loc = np.where((sg >= left) & (sg >= right) & (sg >= level * (1 - 1e-9)))[0]
-        if loc.size == 0:
-            continue
-        loc = loc[np.argsort(-sg[loc])][:per_interval]
-        for j in loc:
-            cand_lo.append(grid[max(j - 1, 0)])
-            cand_hi.append(grid[min(j + 1, grid.size - 1)])
+    for a, b in _intervals_above(ev, level):
+        lo, hi = _grid_maxima(ev, a, b, level, rho, per_decade, per_interval)
+        cand_lo += lo
+        cand_hi += hi
     if cand_lo:
-        lo = np.array(cand_lo)
-        hi = np.array(cand_hi)
-        t = np.linspace(0.0, 1.0, 17)
-        r = np.arange(lo.size)
-        best_w = 0.5 * (lo + hi)
-        best_s = np.full(lo.size, -np.inf)
-        for _ in range(max_rounds):
-            grid = lo[:, None] + (hi - lo)[:, None] * t[None, :]
-            sg = ev.sigma(grid.ravel()).reshape(grid.shape)
-            j = np.argmax(sg, axis=1)
-            best_w, best_s = grid[r, j], sg[r, j]
-            jl, jh = np.maximum(j - 1, 0), np.minimum(j + 1, 16)
-            lo, hi = grid[r, jl], grid[r, jh]
-            if np.all(hi - lo <= 1e-2 * np.maximum(hi, 1e-12)):
-                # finish with one parabola through the best grid point and its neighbours
-                interior = (j > 0) & (j < 16)
-                if np.any(interior):
-                    x0, x1, x2 = grid[r, jl], best_w, grid[r, jh]
-                    y0, y1, y2 = sg[r, jl], best_s, sg[r, jh]
-                    den = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0)
-                    num = (x1 - x0) ** 2 * (y1 - y2) - (x1 - x2) ** 2 * (y1 - y0)
-                    ok = interior & (np.abs(den) > 0)
-                    xv = np.where(ok, x1 - 0.5 * num / np.where(ok, den, 1.0), x1)
-                    xv = np.clip(xv, x0, x2)
-                    sv = ev.sigma(xv)
-                    better = sv > best_s
-                    best_w = np.where(better, xv, best_w)
-                    best_s = np.where(better, sv, best_s)
-                break
-        sb = best_s
-        order = np.argsort(-sb)
-        for k in order:
-            wk, sk = float(best_w[k]), float(sb[k])
+        best_w, best_s = _contract(ev, np.array(cand_lo), np.array(cand_hi), max_rounds)
+        for k in np.argsort(-best_s):
+            wk, sk = float(best_w[k]), float(best_s[k])
             if sk < level:
                 continue
             if any(np.isfinite(wp) and abs(wk - wp) <= 1e-4 * max(wp, 1e-9) or (wp == 0.0 and wk <= 1e-9)
@@ -434,3 +375,72 @@ def _local_peaks(
                 continue
             peaks.append((wk, sk))
     return peaks
+
+
+def _intervals_above(ev: _FreqEval, level: float) -> list[tuple[float, float]]:
+    """The frequency intervals ``(a, b)`` where σ̄ lies above ``level`` (``b = inf`` for the last one when
+    σ̄(D) > level), bounded by the crossings at that level."""
+    sD = ev.sD
+    w = _crossings(ev.A, ev.B, ev.C, ev.D, level, not np.any(ev.D), sD)
+    w = w[w > 0]
+    bounds = np.concatenate([[0.0], w, [np.inf]])
+    lo_b, hi_b = bounds[:-1], bounds[1:]
+    mid = np.where(np.isfinite(hi_b), 0.5 * (lo_b + hi_b), 0.0)
+    s_mid = ev.sigma(mid[np.isfinite(hi_b)]) if np.isfinite(hi_b).any() else np.zeros(0)
+    above = np.zeros(lo_b.size, bool)
+    above[np.isfinite(hi_b)] = s_mid > level
+    above[-1] = sD > level  # beyond the last crossing sigma stays on the side of sigma(D)
+    return list(zip(lo_b[above], hi_b[above]))
+
+
+def _grid_maxima(ev: _FreqEval, a: float, b: float, level: float, rho: float, per_decade: int,
+                 per_interval: int) -> tuple[list[float], list[float]]:
+    """Brackets ``(lo, hi)`` of the best ``per_interval`` local maxima of σ̄ on a log grid over [a, b]
+    (an unbounded b is taken well beyond the fastest pole, ``rho``)."""
+    b_eff = b if np.isfinite(b) else max(10.0 * a, 100.0 * rho, 1.0)
+    a_eff = a if a > 0 else 1e-6 * b_eff
+    n_grid = int(np.clip(per_decade * np.log10(b_eff / a_eff), 8, 240))
+    grid = np.concatenate([[a] if a == 0 else [], np.geomspace(a_eff, b_eff, n_grid)])
+    sg = ev.sigma(grid)
+    left = np.r_[-np.inf, sg[:-1]]
+    right = np.r_[sg[1:], -np.inf]
+    loc = np.where((sg >= left) & (sg >= right) & (sg >= level * (1 - 1e-9)))[0]
+    loc = loc[np.argsort(-sg[loc])][:per_interval]
+    return [grid[max(j - 1, 0)] for j in loc], [grid[min(j + 1, grid.size - 1)] for j in loc]
+
+
+def _contract(ev: _FreqEval, lo: NDArray, hi: NDArray, max_rounds: int) -> tuple[NDArray, NDArray]:
+    """Each bracket contracted around its best point of a 17-point grid (8× per round) down to 1 % of ω, then a
+    parabola through the best point and its neighbours; returns the maxima's (ω, σ̄)."""
+    t = np.linspace(0.0, 1.0, 17)
+    r = np.arange(lo.size)
+    best_w = 0.5 * (lo + hi)
+    best_s = np.full(lo.size, -np.inf)
+    for _ in range(max_rounds):
+        grid = lo[:, None] + (hi - lo)[:, None] * t[None, :]
+        sg = ev.sigma(grid.ravel()).reshape(grid.shape)
+        j = np.argmax(sg, axis=1)
+        best_w, best_s = grid[r, j], sg[r, j]
+        jl, jh = np.maximum(j - 1, 0), np.minimum(j + 1, 16)
+        lo, hi = grid[r, jl], grid[r, jh]
+        if np.all(hi - lo <= 1e-2 * np.maximum(hi, 1e-12)):
+            interior = (j > 0) & (j < 16)
+            if np.any(interior):
+                best_w, best_s = _parabola_step(ev, interior, (grid[r, jl], best_w, grid[r, jh]),
+                                                (sg[r, jl], best_s, sg[r, jh]))
+            break
+    return best_w, best_s
+
+
+def _parabola_step(ev: _FreqEval, interior: NDArray, x: tuple, y: tuple) -> tuple[NDArray, NDArray]:
+    """The vertex of the parabola through three points per bracket, kept where σ̄ is higher there."""
+    x0, x1, x2 = x
+    y0, y1, y2 = y
+    den = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0)
+    num = (x1 - x0) ** 2 * (y1 - y2) - (x1 - x2) ** 2 * (y1 - y0)
+    ok = interior & (np.abs(den) > 0)
+    xv = np.where(ok, x1 - 0.5 * num / np.where(ok, den, 1.0), x1)
+    xv = np.clip(xv, x0, x2)
+    sv = ev.sigma(xv)
+    better = sv > y1
+    return np.where(better, xv, x1), np.where(better, sv, y1)

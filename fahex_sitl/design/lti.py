@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
-    "StateSpace", "lft_lower", "static_lft", "partition", "augment", "freqresp", "ss_from_tf", "ss_gain",
+    "StateSpace", "lft_lower", "static_lft", "partition", "augment", "freqresp", "response", "ss_from_tf", "ss_gain",
     "to_control", "from_control",
 ]
 
@@ -148,21 +148,29 @@ class StateSpace:
         return StateSpace(self.A, self.B[:, i], self.C[o, :], self.D[np.ix_(o, i)])
 
 
-def freqresp(A: FloatArray, B: FloatArray, C: FloatArray, D: FloatArray, w: ArrayLike) -> ComplexArray:
-    """Vectorised :math:`C (j\\omega I - A)^{-1} B + D` for raw matrices, shape (nw, ny, nu)."""
-    w = np.atleast_1d(np.asarray(w, dtype=float))
+def response(A: FloatArray, B: FloatArray, C: FloatArray, D: FloatArray, s: Any) -> ComplexArray:
+    """Vectorised :math:`C (sI - A)^{-1} B + D` at complex points ``s`` (a non-finite point gives ``D``),
+    shape (ns, ny, nu)."""
+    s = np.atleast_1d(np.asarray(list(s) if not isinstance(s, np.ndarray) else s, dtype=complex))
     ny, nu = D.shape
-    out = np.empty((w.size, ny, nu), dtype=complex)
+    out = np.empty((s.size, ny, nu), dtype=complex)
     out[:] = D
     n = A.shape[0]
-    fin = np.isfinite(w)
+    fin = np.isfinite(s)
     if n == 0 or not np.any(fin):
         return out
-    wf = w[fin]
-    M = (1j * wf)[:, None, None] * np.eye(n) - A
-    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (wf.size, n, nu)))
+    sf = s[fin]
+    M = sf[:, None, None] * np.eye(n) - A
+    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (sf.size, n, nu)))
     out[fin] += C @ X
     return out
+
+
+def freqresp(A: FloatArray, B: FloatArray, C: FloatArray, D: FloatArray, w: ArrayLike) -> ComplexArray:
+    """Vectorised :math:`C (j\\omega I - A)^{-1} B + D` for raw matrices, shape (nw, ny, nu) (``w = inf`` gives D)."""
+    with np.errstate(invalid="ignore"):  # j·inf is not finite either way: it gives D
+        s = 1j * np.atleast_1d(np.asarray(w, dtype=float))
+    return response(A, B, C, D, s)
 
 
 def ss_gain(D: ArrayLike) -> StateSpace:

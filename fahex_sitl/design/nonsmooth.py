@@ -6,8 +6,8 @@ Two descents share one step (see :mod:`structured` for the method):
 * :func:`minimax_abscissa` — on the free spectral abscissa, to drive a start to stability (HIFOO's first phase);
   it stops as soon as the point is feasible (stable, decay rate met).
 
-Each iteration solves the tangent minimax QP with :math:`B + \mu I` (:class:`_TangentQP`): :math:`B` is the
-damped-BFGS Hessian of the Lagrangian and the proximity term :math:`\mu = \kappa\,\mathrm{tr}(B)/p` is raised
+Each iteration solves the tangent minimax QP with :math:`B + \\mu I` (:class:`_TangentQP`): :math:`B` is the
+damped-BFGS Hessian of the Lagrangian and the proximity term :math:`\\mu = \\kappa\\,\\mathrm{tr}(B)/p` is raised
 (κ × 4) when the line search had to cut the step below 1/4 (the tangent model was too optimistic) and lowered after
 full steps; then an Armijo backtracking (:func:`_line_search`) on the true objective.
 """

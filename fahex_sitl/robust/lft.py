@@ -26,14 +26,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..design.analysis import lateral_wiring
+from ..design.analysis import LOOP_NAMES, controller_maps
 from ..design.lti import StateSpace
 from .mu import Block
 
 __all__ = ["UncertainParameter", "UncertainGain", "UncertainSystem", "build_lft", "cascade_system", "cascade_lft",
            "thrust_system", "thrust_lft", "CASCADE_PARAMETERS", "THRUST_PARAMETERS", "LOOP_NAMES"]
 
-LOOP_NAMES = ("thrust", "guidance", "rollpitch", "yaw")
 CASCADE_PARAMETERS = ("m", "Ixx", "Iyy", "Izz", "tau1", "tau2", "tau3", "tau4", "tau5", "tau6")
 THRUST_PARAMETERS = ("m", "tau1", "tau2", "tau3", "tau4", "tau5", "tau6")
 
@@ -145,42 +144,9 @@ def build_lft(A0: np.ndarray, B0: np.ndarray, C0: np.ndarray, D0: np.ndarray,
 
 # ------------------------------------------------------------------------------------------------------ cascade
 def _controller_maps(artifacts: dict, n_all: int, mass_model: float, g: float, lateral_mode: str):
-    """Controller state equations and the commanded wrench as linear maps of x = [x12, f6, xc]."""
-    orders = [artifacts[n].Ac.shape[0] for n in LOOP_NAMES]
-    offs = np.cumsum([0] + orders)
-
-    def e_rows(idx_sign):
-        e = np.zeros((len(idx_sign), n_all))
-        for r, (i, s) in enumerate(idx_sign):
-            e[r, i] = s
-        return e
-
-    # measured errors with zero references: position errors −x, rates +ẋ (the signal order of control/artifact.py CASCADE_SIGNALS)
-    e_maps = {"thrust": e_rows([(2, -1.0), (5, 1.0)]),
-              "guidance": e_rows([(0, -1.0), (1, -1.0), (3, 1.0), (4, 1.0)]),
-              "yaw": e_rows([(8, -1.0), (11, 1.0)])}
-
-    def out_map(name):
-        art = artifacts[name]
-        k = LOOP_NAMES.index(name)
-        u = art.Dc @ e_maps[name]
-        u[:, 18 + offs[k]:18 + offs[k + 1]] += art.Cc
-        return u
-
-    u_thr = out_map("thrust")
-    u_gui = out_map("guidance")
-    fx, fy, e_rp = lateral_wiring(u_gui, lateral_mode, mass_model, g)
-    e_maps["rollpitch"] = e_rp
-    u_rp = out_map("rollpitch")
-    u_yaw = out_map("yaw")
-    w_cmd = np.vstack([fx, fy, u_thr[0], u_rp[0], u_rp[1], u_yaw[0]])
-    ctrl = np.zeros((offs[-1], n_all))
-    for k, name in enumerate(LOOP_NAMES):
-        art = artifacts[name]
-        r0, r1 = offs[k], offs[k + 1]
-        ctrl[r0:r1] = art.Bc @ e_maps[name]
-        ctrl[r0:r1, 18 + r0:18 + r1] += art.Ac
-    return w_cmd, ctrl, int(offs[-1])
+    """The continuous controllers' state equations and the commanded wrench as linear maps of x = [x12, f6, xc]."""
+    mats = {n: (artifacts[n].Ac, artifacts[n].Bc, artifacts[n].Cc, artifacts[n].Dc) for n in LOOP_NAMES}
+    return controller_maps(mats, n_all, mass_model, g, lateral_mode)
 
 
 def cascade_system(vehicle, artifacts: dict, *, lateral_mode: str = "force_first",
@@ -193,6 +159,7 @@ def cascade_system(vehicle, artifacts: dict, *, lateral_mode: str = "force_first
     wrench); output: the 12 rigid-body states. The controllers keep their nominal model of the mass (force_first).
     """
     from ..model.geometry import effectiveness_matrix
+    from ..model.linearize import analytic_hover_model
 
     m = vehicle.mass * mass_scale
     inertia = np.asarray(vehicle.inertia, float) * np.asarray(inertia_scale, float)
@@ -202,20 +169,18 @@ def cascade_system(vehicle, artifacts: dict, *, lateral_mode: str = "force_first
     minv = np.linalg.inv(mm)
     nc = sum(artifacts[n].Ac.shape[0] for n in LOOP_NAMES)
     n = 18 + nc
-    w_cmd, ctrl, _ = _controller_maps(artifacts, n, vehicle.mass, g, lateral_mode)
+    w_cmd, ctrl = _controller_maps(artifacts, n, vehicle.mass, g, lateral_mode)
+    a12, b12 = analytic_hover_model(vehicle.replace(mass=m, inertia=tuple(inertia)))  # Eqs. (13)-(15)
     A = np.zeros((n, n))
-    A[0:3, 3:6] = np.eye(3)
-    A[3, 7] = -g
-    A[4, 6] = g
-    A[6:9, 9:12] = np.eye(3)
-    binv = np.r_[np.full(3, 1.0 / m), 1.0 / inertia]  # v̇ = F/m, Ω̇ = I⁻¹ τ  (Eqs. 13-15)
+    A[:12, :12] = a12
     rows = [3, 4, 5, 9, 10, 11]
+    binv = np.diag(b12[rows])  # v̇ = F/m, Ω̇ = I⁻¹ τ
     A[rows, 12:18] = binv[:, None] * mm
     A[12:18] = (minv @ w_cmd) / tau[:, None]
     A[12:18, 12:18] -= np.diag(1.0 / tau)
     A[18:] = ctrl
     B = np.zeros((n, 6))
-    B[rows, :] = np.diag(binv)
+    B[:12] = b12
     C = np.zeros((12, n))
     C[:, :12] = np.eye(12)
     return StateSpace(A, B, C, np.zeros((12, 6)))
@@ -229,7 +194,7 @@ def cascade_lft(vehicle, artifacts: dict, *, k: float = 0.2, lateral_mode: str =
     n = nom.nx
     mm = effectiveness_matrix(vehicle)
     minv = np.linalg.inv(mm)
-    w_cmd, _, _ = _controller_maps(artifacts, n, vehicle.mass, vehicle.gravity, lateral_mode)
+    w_cmd, _ = _controller_maps(artifacts, n, vehicle.mass, vehicle.gravity, lateral_mode)
     tau = np.asarray(vehicle.rotors.time_constant, float)
     gains = []
     E = np.zeros((n, 3))

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..design.analysis import damping
 from .lft import UncertainSystem
 from .mu import MuSweep, mu_sweep_points, mu_upper
 
@@ -51,8 +52,7 @@ def sector_boundary(sigma: float, zeta_min: float, r_max: float, n_seg: int = 15
 def in_sector(poles: np.ndarray, sigma: float, zeta_min: float, tol: float = 0.0) -> bool:
     """True if every pole has Re < −σ and damping > ζ_min (with a tolerance)."""
     p = np.asarray(poles)
-    zeta = -p.real / np.maximum(np.abs(p), 1e-300)
-    return bool(np.all(p.real < -sigma + tol) and np.all(zeta > zeta_min - tol))
+    return bool(np.all(p.real < -sigma + tol) and np.all(damping(p) > zeta_min - tol))
 
 
 @dataclass(frozen=True)

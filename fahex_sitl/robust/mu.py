@@ -34,14 +34,16 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 from scipy.linalg import eigh
 from scipy.optimize import minimize
 
+from ..design.lti import response
+
 __all__ = ["Block", "BlockStructure", "MuUpper", "MuLower", "MuSweep", "mu_upper", "mu_lower", "mu_bounds",
-           "mu_sweep", "mu_sweep_points", "evaluate", "block_diag_delta"]
+           "mu_sweep", "mu_sweep_points", "block_diag_delta"]
 
 
 @dataclass(frozen=True)
@@ -77,19 +79,6 @@ def block_diag_delta(blocks: BlockStructure, values: Sequence) -> np.ndarray:
     for (i0, i1), b, v in zip(_offsets(blocks), blocks, values):
         d[i0:i1, i0:i1] = np.asarray(v) if b.kind == "full" else v * np.eye(b.size)
     return d
-
-
-def evaluate(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, s: Iterable[complex]) -> np.ndarray:
-    """``C (sI − A)^{-1} B + D`` at complex points ``s``, shape (ns, ny, nu)."""
-    s = np.atleast_1d(np.asarray(list(s) if not isinstance(s, np.ndarray) else s, dtype=complex))
-    n = A.shape[0]
-    out = np.empty((s.size, D.shape[0], D.shape[1]), complex)
-    out[:] = D
-    fin = np.isfinite(s)
-    if n and fin.any():
-        m = s[fin][:, None, None] * np.eye(n) - A
-        out[fin] += C @ np.linalg.solve(m, np.broadcast_to(B.astype(complex), (int(fin.sum()), n, B.shape[1])))
-    return out
 
 
 # ---------------------------------------------------------------------------------------------- upper bound
@@ -534,7 +523,7 @@ def mu_sweep_points(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, 
                     rng: np.random.Generator | None = None, maxiter: int = 60, polish: bool = True) -> MuSweep:
     """μ bounds of ``N(s) = C (sI − A)^{-1} B + D`` at each complex point of ``s`` (warm-started along s)."""
     s = np.asarray(s, dtype=complex)
-    Ms = evaluate(A, B, C, D, s)
+    Ms = response(A, B, C, D, s)
     rng = np.random.default_rng(0) if rng is None else rng
     up = np.zeros(s.size)
     lo = np.zeros(s.size)

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..design.analysis import damping
+from ..design.pool import map_in_order, n_workers
 from .lft import cascade_lft, thrust_lft
 from .modal import check_boundary_pole, in_sector, modal_margin, stability_margin
 from .worstcase import worst_case_gain
@@ -29,7 +31,7 @@ def _draws(unc, scale: float, n: int, rng: np.random.Generator, sigma: float | N
         d = scale * rng.uniform(-1.0, 1.0, len(unc.params))
         p = unc.close(d).poles()
         worst_re = max(worst_re, float(p.real.max()))
-        worst_z = min(worst_z, float(np.min(-p.real / np.abs(p))))
+        worst_z = min(worst_z, float(np.min(damping(p))))
         ok = in_sector(p, sigma, zeta) if sigma is not None else bool(np.all(p.real < 0))
         bad += 0 if ok else 1
     return {"draws": n, "box": float(scale), "violations": bad, "max_real": worst_re, "min_damping": worst_z}
@@ -65,23 +67,32 @@ def _call(task):
     return fn(*args, **kw)
 
 
-def _run_tasks(tasks: list, workers: int | None, step=lambda name: None) -> list:
-    import os
-
-    workers = min(os.cpu_count() or 1, len(tasks)) if workers is None else max(1, int(workers))
-    out = []
-    if workers == 1:
-        for t in tasks:
-            out.append(_call(t))
-            step(t[0].__name__)
-        return out
-    import multiprocessing
-
-    with multiprocessing.get_context("fork").Pool(workers) as pool:
-        for t, r in zip(tasks, pool.imap(_call, tasks)):  # in task order
-            out.append(r)
-            step(t[0].__name__)
-    return out
+def _margins(v, arts, unc, k: float, lateral_mode: str, rs, md, wc, wc_w) -> dict:
+    """The record of the nominal poles, the two μ margins and the two worst-case gains."""
+    p0 = unc.N.poles()
+    return {
+        "uncertain_parameters": [p.name for p in unc.params], "k": k, "lateral_mode": lateral_mode,
+        "nominal_slowest_real": float(p0.real.max()), "nominal_min_damping": float(np.min(damping(p0))),
+        "rs_margin": rs.margin, "rs_margin_achieved": rs.margin_upper, "rs_mu_upper": rs.mu_upper,
+        "rs_mu_lower": rs.mu_lower, "rs_gap": rs.gap, "rs_frequency_rad_s": float(rs.s_peak.imag),
+        "rs_worst_frequency_rad_s": float(rs.s_worst.imag),
+        "rs_worst_delta": None if rs.worst_delta is None else rs.worst_delta.tolist(),
+        "modal_margin": md.margin, "modal_margin_achieved": md.margin_upper, "mu_upper": md.mu_upper,
+        "mu_lower": md.mu_lower, "mu_gap": md.gap, "modal_point": [md.s_peak.real, md.s_peak.imag],
+        "modal_worst_point": [md.s_worst.real, md.s_worst.imag],
+        "modal_worst_delta": None if md.worst_delta is None else md.worst_delta.tolist(),
+        "worst_case_gain": wc.upper, "worst_case_gain_lower": wc.lower, "worst_case_gap": wc.gap,
+        "worst_case_frequency_rad_s": wc.upper_w, "worst_case_delta": wc.lower_delta.tolist(),
+        "worst_case_parameters": dict(zip([p.name for p in thrust_lft(v, arts, k=k).params],
+                                          (1.0 + k * wc.lower_delta).tolist())),
+        "nominal_gain": wc.nominal, "nominal_gain_frequency_rad_s": wc.nominal_w,
+        "gain_channel": "thrust loop d -> e (unweighted tracking error), with the rotor lags",
+        "weighted_nominal_gain": wc_w.nominal, "weighted_nominal_gain_frequency_rad_s": wc_w.nominal_w,
+        "weighted_worst_case_gain": wc_w.upper, "weighted_worst_case_gain_lower": wc_w.lower,
+        "weighted_worst_case_frequency_rad_s": wc_w.upper_w,
+        "design_gain_no_actuator": float(arts["thrust"].design["channel_norms"]["d->z1"]),
+        "paper": PAPER,
+    }
 
 
 def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2000, seed: int = 0,
@@ -105,38 +116,15 @@ def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2
     v = default_vehicle() if vehicle is None else vehicle
     arts = load_cascade(vehicle_hash=v.hash(), dt=0.002) if artifacts is None else artifacts
     unc = cascade_lft(v, arts, k=k, lateral_mode=lateral_mode)
-    p0 = unc.N.poles()
     # four independent computations, two at a time (one per core here): results do not depend on where they ran
     tasks = [(stability_margin, (unc,), {}),
              (modal_margin, (unc, PAPER["sigma"], PAPER["zeta_min"]), {}),
              (worst_case_gain, (thrust_lft(v, arts, k=k, weighted=False),), {}),  # unweighted ‖d → e‖ (paper 0.0180)
              # the Eq. (12) channel W_e S_d W_d peaks at DC, where m and τ do not act: a coarse grid shows it
              (worst_case_gain, (thrust_lft(v, arts, k=k),), {"w": np.r_[0.0, np.logspace(-3, 3, 13)]})]
-    rs, md, wc, wc_w = _run_tasks(tasks, workers, step)
+    rs, md, wc, wc_w = map_in_order(_call, tasks, n_workers(workers, len(tasks)), lambda t, _r: step(t[0].__name__))
     rng = np.random.default_rng(seed)
-    out: dict = {
-        "uncertain_parameters": [p.name for p in unc.params], "k": k, "lateral_mode": lateral_mode,
-        "nominal_slowest_real": float(p0.real.max()), "nominal_min_damping": float(np.min(-p0.real / np.abs(p0))),
-        "rs_margin": rs.margin, "rs_margin_achieved": rs.margin_upper, "rs_mu_upper": rs.mu_upper,
-        "rs_mu_lower": rs.mu_lower, "rs_gap": rs.gap, "rs_frequency_rad_s": float(rs.s_peak.imag),
-        "rs_worst_frequency_rad_s": float(rs.s_worst.imag),
-        "rs_worst_delta": None if rs.worst_delta is None else rs.worst_delta.tolist(),
-        "modal_margin": md.margin, "modal_margin_achieved": md.margin_upper, "mu_upper": md.mu_upper,
-        "mu_lower": md.mu_lower, "mu_gap": md.gap, "modal_point": [md.s_peak.real, md.s_peak.imag],
-        "modal_worst_point": [md.s_worst.real, md.s_worst.imag],
-        "modal_worst_delta": None if md.worst_delta is None else md.worst_delta.tolist(),
-        "worst_case_gain": wc.upper, "worst_case_gain_lower": wc.lower, "worst_case_gap": wc.gap,
-        "worst_case_frequency_rad_s": wc.upper_w, "worst_case_delta": wc.lower_delta.tolist(),
-        "worst_case_parameters": dict(zip([p.name for p in thrust_lft(v, arts, k=k).params],
-                                          (1.0 + k * wc.lower_delta).tolist())),
-        "nominal_gain": wc.nominal, "nominal_gain_frequency_rad_s": wc.nominal_w,
-        "gain_channel": "thrust loop d -> e (unweighted tracking error), with the rotor lags",
-        "weighted_nominal_gain": wc_w.nominal, "weighted_nominal_gain_frequency_rad_s": wc_w.nominal_w,
-        "weighted_worst_case_gain": wc_w.upper, "weighted_worst_case_gain_lower": wc_w.lower,
-        "weighted_worst_case_frequency_rad_s": wc_w.upper_w,
-        "design_gain_no_actuator": float(arts["thrust"].design["channel_norms"]["d->z1"]),
-        "paper": PAPER,
-    }
+    out = _margins(v, arts, unc, k, lateral_mode, rs, md, wc, wc_w)
     if rs.worst_delta is not None:
         out["rs_worst_pole_distance"] = check_boundary_pole(unc, rs.worst_delta, rs.s_worst)
     if md.worst_delta is not None:

@@ -19,8 +19,9 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..design.hinfnorm import hinf_norm
+from ..design.lti import response
 from .lft import UncertainSystem
-from .mu import Block, evaluate, mu_upper
+from .mu import Block, mu_upper
 
 __all__ = ["WorstCaseGain", "worst_case_gain"]
 
@@ -75,12 +76,12 @@ def worst_case_gain(unc: UncertainSystem, w: np.ndarray | None = None, vertices:
     g_nom, w_nom = hinf_norm(nom)
     w = np.r_[0.0, np.logspace(-2, 2.5, 25)] if w is None else np.asarray(w, float)  # the gains peak at 1-10 rad/s
     N = unc.N
-    Ms = evaluate(N.A, N.B, N.C, N.D, 1j * w)
+    Ms = response(N.A, N.B, N.C, N.D, 1j * w)
     nz, nw = N.ny - nd, N.nu - nd
     if nz != nw:
         raise ValueError("worst_case_gain needs a square exogenous channel (pad it)")
     blocks = unc.blocks + [Block("full", nz, "perf")]
-    nom_curve = np.linalg.norm(evaluate(nom.A, nom.B, nom.C, nom.D, 1j * w), 2, axis=(1, 2))
+    nom_curve = np.linalg.norm(response(nom.A, nom.B, nom.C, nom.D, 1j * w), 2, axis=(1, 2))
     up = np.array([_gamma_at(M, blocks, nd, max(nc, 1e-12), 20.0 * max(g_nom, 1e-9)) for M, nc in zip(Ms, nom_curve)])
     # lower bound: explicit δ
     best, best_d = g_nom, np.zeros(len(unc.params))
