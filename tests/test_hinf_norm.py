@@ -218,3 +218,28 @@ def test_peak_just_above_sigma_D_regression() -> None:
     assert g == pytest.approx(gs, rel=1e-9)
     assert g == pytest.approx(13.9565962, rel=1e-7)
     assert w == pytest.approx(22.946, rel=1e-3)
+
+
+def test_one_frequency_response_on_the_axis_and_off_it() -> None:
+    """``freqresp`` (jω), ``response`` (any complex s) and the evaluator of the level-set iteration are one
+    computation: the same numbers, D at infinite frequency, and no warning from j·∞."""
+    import warnings
+
+    from fahex_sitl.design.hinfnorm import _FreqEval
+    from fahex_sitl.design.lti import freqresp, response
+
+    G = StateSpace([[-1.0, 2.0], [0.0, -3.0]], [[1.0, 0.0], [0.5, 1.0]], [[1.0, 1.0]], [[0.25, -0.5]])
+    w = np.array([0.0, 0.3, 7.0, np.inf])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        h = freqresp(G.A, G.B, G.C, G.D, w)
+        ev = _FreqEval(G.A, G.B, G.C, G.D)
+        ev.modal = False  # the solve path (the modal one is the residue sum)
+        hs = ev.resp(w)
+    np.testing.assert_array_equal(h, hs)
+    np.testing.assert_array_equal(h[:3], response(G.A, G.B, G.C, G.D, 1j * w[:3]))
+    np.testing.assert_array_equal(h[3], G.D)
+    # off the axis, against the transfer function C (sI − A)⁻¹ B + D written out (rounding only: 1e-13)
+    s = np.array([-0.5 + 2j, 1.0 - 1j])
+    ref = np.array([G.C @ np.linalg.inv(si * np.eye(2) - G.A) @ G.B + G.D for si in s])
+    np.testing.assert_allclose(response(G.A, G.B, G.C, G.D, s), ref, rtol=1e-13)
