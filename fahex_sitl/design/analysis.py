@@ -19,7 +19,7 @@ from .loops import GeneralizedPlant
 from .lti import StateSpace
 
 __all__ = ["LoopClosure", "close_loop", "sensitivities", "bandwidth", "bandwidth_t", "lateral_wiring", "loop_margins", "damping",
-           "CascadeModes", "cascade_modes", "controller_maps", "LOOP_NAMES"]
+           "CascadeModes", "cascade_modes", "controller_maps", "hover_plant", "LOOP_NAMES"]
 
 
 @dataclass(frozen=True)
@@ -255,6 +255,24 @@ def _zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarra
     return e[:n, :n], e[:n, n:]
 
 
+def hover_plant(vehicle, *, time_constants: np.ndarray | None = None, mass_scale: float = 1.0,
+                inertia_scale=(1.0, 1.0, 1.0)) -> tuple[np.ndarray, ...]:
+    """The hover model both cascade checks start from, possibly perturbed as in the μ-analysis cross-checks.
+
+    Returns ``(a12, b12)`` of Eqs. (13)-(15) for the scaled mass and inertia, the effectiveness matrix ``M`` (of the
+    nominal geometry), ``M⁻¹`` and the rotors' time constants.
+    """
+    from ..model.geometry import effectiveness_matrix
+    from ..model.linearize import analytic_hover_model
+
+    v = vehicle.replace(mass=vehicle.mass * mass_scale,
+                        inertia=tuple(np.asarray(vehicle.inertia, float) * np.asarray(inertia_scale, float)))
+    a12, b12 = analytic_hover_model(v)
+    mm = effectiveness_matrix(vehicle)
+    tau = np.asarray(vehicle.rotors.time_constant if time_constants is None else time_constants, dtype=float)
+    return a12, b12, mm, np.linalg.inv(mm), tau
+
+
 def cascade_modes(vehicle, artifacts: dict, *, lateral_mode: str = "paper",
                   time_constants: np.ndarray | None = None, mass_scale: float = 1.0,
                   inertia_scale=(1.0, 1.0, 1.0)) -> CascadeModes:
@@ -266,15 +284,8 @@ def cascade_modes(vehicle, artifacts: dict, *, lateral_mode: str = "paper",
     The plant may differ from the nominal one (``time_constants``, ``mass_scale``, ``inertia_scale``), as in the
     μ-analysis cross-checks.
     """
-    from ..model.geometry import effectiveness_matrix
-    from ..model.linearize import analytic_hover_model
-
-    v = vehicle.replace(mass=vehicle.mass * mass_scale,
-                        inertia=tuple(np.asarray(vehicle.inertia) * np.asarray(inertia_scale)))
-    a12, b12 = analytic_hover_model(v)
-    mmat = effectiveness_matrix(vehicle)
-    minv = np.linalg.inv(mmat)
-    tau = np.asarray(vehicle.rotors.time_constant if time_constants is None else time_constants, dtype=float)
+    a12, b12, mmat, minv, tau = hover_plant(vehicle, time_constants=time_constants, mass_scale=mass_scale,
+                                            inertia_scale=inertia_scale)
     # plant with actuators: x = [x12, f6]; f' = (f_cmd - f)/tau; wrench = M f; f_cmd = M^-1 w_cmd
     a = np.zeros((18, 18))
     a[:12, :12] = a12

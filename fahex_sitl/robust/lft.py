@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..design.analysis import LOOP_NAMES, controller_maps
-from ..design.lti import StateSpace
+from ..design.analysis import LOOP_NAMES, controller_maps, hover_plant
+from ..design.lti import StateSpace, static_lft
 from .mu import Block
 
 __all__ = ["UncertainParameter", "UncertainGain", "UncertainSystem", "build_lft", "cascade_system", "cascade_lft",
@@ -100,16 +100,13 @@ class UncertainSystem:
         return {p.name: p.value(d) for p, d in zip(self.params, np.asarray(delta, float))}
 
     def close(self, delta: np.ndarray) -> StateSpace:
-        """The perturbed model ``F_u(N, Δ(δ))`` (inputs w, outputs z)."""
+        """The perturbed model ``F_u(N, Δ(δ))`` (inputs w, outputs z): Δ closes N's first channel as a static
+        controller closes a plant's last one (:func:`~fahex_sitl.design.lti.static_lft`, channels swapped)."""
         nd = self.n_delta
         N = self.N
-        A, B, C, D = N.A, N.B, N.C, N.D
-        B1, B2 = B[:, :nd], B[:, nd:]
-        C1, C2 = C[:nd], C[nd:]
-        D11, D12, D21, D22 = D[:nd, :nd], D[:nd, nd:], D[nd:, :nd], D[nd:, nd:]
-        Dl = self.delta_matrix(delta)
-        X = np.linalg.solve(np.eye(nd) - Dl @ D11, Dl)  # w_Δ = X (C1 x + D12 w)
-        return StateSpace(A + B1 @ X @ C1, B2 + B1 @ X @ D12, C2 + D21 @ X @ C1, D22 + D21 @ X @ D12)
+        B, C, D = N.B, N.C, N.D
+        return StateSpace(*static_lft(N.A, B[:, nd:], B[:, :nd], C[nd:], C[:nd], D[nd:, nd:], D[nd:, :nd],
+                                      D[:nd, nd:], D[:nd, :nd], self.delta_matrix(delta), check=False))
 
 
 def build_lft(A0: np.ndarray, B0: np.ndarray, C0: np.ndarray, D0: np.ndarray,
@@ -158,19 +155,11 @@ def cascade_system(vehicle, artifacts: dict, *, lateral_mode: str = "force_first
     thrust, guidance, rollpitch, yaw); input: a disturbance wrench ``[F (N); τ (N m)]`` (body, added to the rotors'
     wrench); output: the 12 rigid-body states. The controllers keep their nominal model of the mass (force_first).
     """
-    from ..model.geometry import effectiveness_matrix
-    from ..model.linearize import analytic_hover_model
-
-    m = vehicle.mass * mass_scale
-    inertia = np.asarray(vehicle.inertia, float) * np.asarray(inertia_scale, float)
-    tau = np.asarray(vehicle.rotors.time_constant if time_constants is None else time_constants, float)
-    g = vehicle.gravity
-    mm = effectiveness_matrix(vehicle)
-    minv = np.linalg.inv(mm)
+    a12, b12, mm, minv, tau = hover_plant(vehicle, time_constants=time_constants, mass_scale=mass_scale,
+                                          inertia_scale=inertia_scale)
     nc = sum(artifacts[n].Ac.shape[0] for n in LOOP_NAMES)
     n = 18 + nc
-    w_cmd, ctrl = _controller_maps(artifacts, n, vehicle.mass, g, lateral_mode)
-    a12, b12 = analytic_hover_model(vehicle.replace(mass=m, inertia=tuple(inertia)))  # Eqs. (13)-(15)
+    w_cmd, ctrl = _controller_maps(artifacts, n, vehicle.mass, vehicle.gravity, lateral_mode)
     A = np.zeros((n, n))
     A[:12, :12] = a12
     rows = [3, 4, 5, 9, 10, 11]
@@ -188,14 +177,10 @@ def cascade_system(vehicle, artifacts: dict, *, lateral_mode: str = "force_first
 
 def cascade_lft(vehicle, artifacts: dict, *, k: float = 0.2, lateral_mode: str = "force_first") -> UncertainSystem:
     """LFT of the whole cascade with uncertain m, I_xx, I_yy, I_zz and the six rotor time constants (each ±k)."""
-    from ..model.geometry import effectiveness_matrix
-
     nom = cascade_system(vehicle, artifacts, lateral_mode=lateral_mode)
     n = nom.nx
-    mm = effectiveness_matrix(vehicle)
-    minv = np.linalg.inv(mm)
+    _, _, mm, minv, tau = hover_plant(vehicle)
     w_cmd, _ = _controller_maps(artifacts, n, vehicle.mass, vehicle.gravity, lateral_mode)
-    tau = np.asarray(vehicle.rotors.time_constant, float)
     gains = []
     E = np.zeros((n, 3))
     E[3:6] = np.eye(3)
@@ -230,11 +215,9 @@ def cascade_lft(vehicle, artifacts: dict, *, k: float = 0.2, lateral_mode: str =
 # ------------------------------------------------------------------------------------------------------ thrust loop
 def _thrust_parts(vehicle, artifacts: dict, loop=None):
     from ..design.loops import default_loops
-    from ..model.geometry import effectiveness_matrix
 
     loop = default_loops()["thrust"] if loop is None else loop
-    mm = effectiveness_matrix(vehicle)
-    minv = np.linalg.inv(mm)
+    _, _, mm, minv, _ = hover_plant(vehicle)
     return loop, mm[2], minv[:, 2], artifacts["thrust"]
 
 
