@@ -26,14 +26,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..design.analysis import lateral_wiring
-from ..design.lti import StateSpace
+from ..design.analysis import LOOP_NAMES, controller_maps, hover_plant
+from ..design.lti import StateSpace, static_lft
 from .mu import Block
 
 __all__ = ["UncertainParameter", "UncertainGain", "UncertainSystem", "build_lft", "cascade_system", "cascade_lft",
            "thrust_system", "thrust_lft", "CASCADE_PARAMETERS", "THRUST_PARAMETERS", "LOOP_NAMES"]
 
-LOOP_NAMES = ("thrust", "guidance", "rollpitch", "yaw")
 CASCADE_PARAMETERS = ("m", "Ixx", "Iyy", "Izz", "tau1", "tau2", "tau3", "tau4", "tau5", "tau6")
 THRUST_PARAMETERS = ("m", "tau1", "tau2", "tau3", "tau4", "tau5", "tau6")
 
@@ -101,16 +100,13 @@ class UncertainSystem:
         return {p.name: p.value(d) for p, d in zip(self.params, np.asarray(delta, float))}
 
     def close(self, delta: np.ndarray) -> StateSpace:
-        """The perturbed model ``F_u(N, Δ(δ))`` (inputs w, outputs z)."""
+        """The perturbed model ``F_u(N, Δ(δ))`` (inputs w, outputs z): Δ closes N's first channel as a static
+        controller closes a plant's last one (:func:`~fahex_sitl.design.lti.static_lft`, channels swapped)."""
         nd = self.n_delta
         N = self.N
-        A, B, C, D = N.A, N.B, N.C, N.D
-        B1, B2 = B[:, :nd], B[:, nd:]
-        C1, C2 = C[:nd], C[nd:]
-        D11, D12, D21, D22 = D[:nd, :nd], D[:nd, nd:], D[nd:, :nd], D[nd:, nd:]
-        Dl = self.delta_matrix(delta)
-        X = np.linalg.solve(np.eye(nd) - Dl @ D11, Dl)  # w_Δ = X (C1 x + D12 w)
-        return StateSpace(A + B1 @ X @ C1, B2 + B1 @ X @ D12, C2 + D21 @ X @ C1, D22 + D21 @ X @ D12)
+        B, C, D = N.B, N.C, N.D
+        return StateSpace(*static_lft(N.A, B[:, nd:], B[:, :nd], C[nd:], C[:nd], D[nd:, nd:], D[nd:, :nd],
+                                      D[:nd, nd:], D[:nd, :nd], self.delta_matrix(delta), check=False))
 
 
 def build_lft(A0: np.ndarray, B0: np.ndarray, C0: np.ndarray, D0: np.ndarray,
@@ -145,42 +141,9 @@ def build_lft(A0: np.ndarray, B0: np.ndarray, C0: np.ndarray, D0: np.ndarray,
 
 # ------------------------------------------------------------------------------------------------------ cascade
 def _controller_maps(artifacts: dict, n_all: int, mass_model: float, g: float, lateral_mode: str):
-    """Controller state equations and the commanded wrench as linear maps of x = [x12, f6, xc]."""
-    orders = [artifacts[n].Ac.shape[0] for n in LOOP_NAMES]
-    offs = np.cumsum([0] + orders)
-
-    def e_rows(idx_sign):
-        e = np.zeros((len(idx_sign), n_all))
-        for r, (i, s) in enumerate(idx_sign):
-            e[r, i] = s
-        return e
-
-    # measured errors with zero references: position errors −x, rates +ẋ (the signal order of control/artifact.py CASCADE_SIGNALS)
-    e_maps = {"thrust": e_rows([(2, -1.0), (5, 1.0)]),
-              "guidance": e_rows([(0, -1.0), (1, -1.0), (3, 1.0), (4, 1.0)]),
-              "yaw": e_rows([(8, -1.0), (11, 1.0)])}
-
-    def out_map(name):
-        art = artifacts[name]
-        k = LOOP_NAMES.index(name)
-        u = art.Dc @ e_maps[name]
-        u[:, 18 + offs[k]:18 + offs[k + 1]] += art.Cc
-        return u
-
-    u_thr = out_map("thrust")
-    u_gui = out_map("guidance")
-    fx, fy, e_rp = lateral_wiring(u_gui, lateral_mode, mass_model, g)
-    e_maps["rollpitch"] = e_rp
-    u_rp = out_map("rollpitch")
-    u_yaw = out_map("yaw")
-    w_cmd = np.vstack([fx, fy, u_thr[0], u_rp[0], u_rp[1], u_yaw[0]])
-    ctrl = np.zeros((offs[-1], n_all))
-    for k, name in enumerate(LOOP_NAMES):
-        art = artifacts[name]
-        r0, r1 = offs[k], offs[k + 1]
-        ctrl[r0:r1] = art.Bc @ e_maps[name]
-        ctrl[r0:r1, 18 + r0:18 + r1] += art.Ac
-    return w_cmd, ctrl, int(offs[-1])
+    """The continuous controllers' state equations and the commanded wrench as linear maps of x = [x12, f6, xc]."""
+    mats = {n: (artifacts[n].Ac, artifacts[n].Bc, artifacts[n].Cc, artifacts[n].Dc) for n in LOOP_NAMES}
+    return controller_maps(mats, n_all, mass_model, g, lateral_mode)
 
 
 def cascade_system(vehicle, artifacts: dict, *, lateral_mode: str = "force_first",
@@ -192,30 +155,21 @@ def cascade_system(vehicle, artifacts: dict, *, lateral_mode: str = "force_first
     thrust, guidance, rollpitch, yaw); input: a disturbance wrench ``[F (N); τ (N m)]`` (body, added to the rotors'
     wrench); output: the 12 rigid-body states. The controllers keep their nominal model of the mass (force_first).
     """
-    from ..model.geometry import effectiveness_matrix
-
-    m = vehicle.mass * mass_scale
-    inertia = np.asarray(vehicle.inertia, float) * np.asarray(inertia_scale, float)
-    tau = np.asarray(vehicle.rotors.time_constant if time_constants is None else time_constants, float)
-    g = vehicle.gravity
-    mm = effectiveness_matrix(vehicle)
-    minv = np.linalg.inv(mm)
+    a12, b12, mm, minv, tau = hover_plant(vehicle, time_constants=time_constants, mass_scale=mass_scale,
+                                          inertia_scale=inertia_scale)
     nc = sum(artifacts[n].Ac.shape[0] for n in LOOP_NAMES)
     n = 18 + nc
-    w_cmd, ctrl, _ = _controller_maps(artifacts, n, vehicle.mass, g, lateral_mode)
+    w_cmd, ctrl = _controller_maps(artifacts, n, vehicle.mass, vehicle.gravity, lateral_mode)
     A = np.zeros((n, n))
-    A[0:3, 3:6] = np.eye(3)
-    A[3, 7] = -g
-    A[4, 6] = g
-    A[6:9, 9:12] = np.eye(3)
-    binv = np.r_[np.full(3, 1.0 / m), 1.0 / inertia]  # v̇ = F/m, Ω̇ = I⁻¹ τ  (Eqs. 13-15)
+    A[:12, :12] = a12
     rows = [3, 4, 5, 9, 10, 11]
+    binv = np.diag(b12[rows])  # v̇ = F/m, Ω̇ = I⁻¹ τ
     A[rows, 12:18] = binv[:, None] * mm
     A[12:18] = (minv @ w_cmd) / tau[:, None]
     A[12:18, 12:18] -= np.diag(1.0 / tau)
     A[18:] = ctrl
     B = np.zeros((n, 6))
-    B[rows, :] = np.diag(binv)
+    B[:12] = b12
     C = np.zeros((12, n))
     C[:, :12] = np.eye(12)
     return StateSpace(A, B, C, np.zeros((12, 6)))
@@ -223,14 +177,10 @@ def cascade_system(vehicle, artifacts: dict, *, lateral_mode: str = "force_first
 
 def cascade_lft(vehicle, artifacts: dict, *, k: float = 0.2, lateral_mode: str = "force_first") -> UncertainSystem:
     """LFT of the whole cascade with uncertain m, I_xx, I_yy, I_zz and the six rotor time constants (each ±k)."""
-    from ..model.geometry import effectiveness_matrix
-
     nom = cascade_system(vehicle, artifacts, lateral_mode=lateral_mode)
     n = nom.nx
-    mm = effectiveness_matrix(vehicle)
-    minv = np.linalg.inv(mm)
-    w_cmd, _, _ = _controller_maps(artifacts, n, vehicle.mass, vehicle.gravity, lateral_mode)
-    tau = np.asarray(vehicle.rotors.time_constant, float)
+    _, _, mm, minv, tau = hover_plant(vehicle)
+    w_cmd, _ = _controller_maps(artifacts, n, vehicle.mass, vehicle.gravity, lateral_mode)
     gains = []
     E = np.zeros((n, 3))
     E[3:6] = np.eye(3)
@@ -265,11 +215,9 @@ def cascade_lft(vehicle, artifacts: dict, *, k: float = 0.2, lateral_mode: str =
 # ------------------------------------------------------------------------------------------------------ thrust loop
 def _thrust_parts(vehicle, artifacts: dict, loop=None):
     from ..design.loops import default_loops
-    from ..model.geometry import effectiveness_matrix
 
     loop = default_loops()["thrust"] if loop is None else loop
-    mm = effectiveness_matrix(vehicle)
-    minv = np.linalg.inv(mm)
+    _, _, mm, minv, _ = hover_plant(vehicle)
     return loop, mm[2], minv[:, 2], artifacts["thrust"]
 
 
