@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 import os
 import signal
-import threading
 import uuid
 from typing import Callable, Iterator, Sequence
 
@@ -114,13 +113,9 @@ class Engine:
         return self._run_local(fn, chunks)
 
     def _run_local(self, fn: Callable, chunks: list) -> Iterator[tuple[str, object]]:
-        import multiprocessing
+        from ..processes import pool_context
 
-        # fork is fast (the workers inherit the loaded flight code) but safe only from a single-threaded process:
-        # a thread's lock held at the fork stays held in the child for ever
-        single = threading.active_count() == 1
-        method = "fork" if single and "fork" in multiprocessing.get_all_start_methods() else "spawn"
-        pool = multiprocessing.get_context(method).Pool(min(self.workers, len(chunks)), initializer=_ignore_sigint)
+        pool = pool_context().Pool(min(self.workers, len(chunks)), initializer=_ignore_sigint)
         try:
             for res in pool.imap_unordered(fn, chunks):
                 yield from res

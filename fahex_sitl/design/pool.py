@@ -1,4 +1,4 @@
-"""Independent design and analysis computations run in order, one per core (a fork pool) or serially."""
+"""Independent design and analysis computations run in order, one per core (a process pool) or serially."""
 
 from __future__ import annotations
 
@@ -17,14 +17,15 @@ def map_in_order(fn: Callable[[Any], Any], jobs: Sequence, workers: int,
                  step: Callable[[Any, Any], None] | None = None) -> list:
     """``[fn(job) for job in jobs]``, in job order whatever finishes first; ``step(job, result)`` after each.
 
-    With more than one worker the jobs run in a fork pool (``fn`` must be a module-level function); the results do
+    With more than one worker the jobs run in a process pool (:func:`~fahex_sitl.processes.pool_context`; ``fn`` must
+    be a module-level function); the results do
     not depend on where they ran.
     """
     out: list = []
     if workers > 1:
-        import multiprocessing
+        from ..processes import pool_context
 
-        with multiprocessing.get_context("fork").Pool(workers) as pool:
+        with pool_context().Pool(workers) as pool:
             for job, r in zip(jobs, pool.imap(fn, jobs)):
                 out.append(r)
                 if step is not None:
