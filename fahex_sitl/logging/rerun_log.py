@@ -52,8 +52,13 @@ import rerun.blueprint as rrb
 
 from ..model import layout as L
 from ..model.dynamics import winch
-from ..model.geometry import rotor_geometry
+from ..model.rotation import quat_to_euler
 from ..model.vehicle import VehicleConfig
+from .rerun_preview import render_preview
+from .rerun_scene import (
+    DEFAULT_RATE_HZ, FORCE_SCALE, THRUST_SCALE, TRAIL_SECONDS, WIND_SCALE, BodyModel, body_model, default_stride,
+    quat_nb_from_euler, rerun_quaternion, rotor_thrust_vectors, sim_time_ns, trail,
+)
 
 if TYPE_CHECKING:
     from ..sitl.engine import ClosedLoop
@@ -66,16 +71,6 @@ __all__ = [
 
 #: Name of the (duration) timeline every sample is logged on, in simulated seconds.
 TIMELINE = "sim_time"
-#: Length of a rotor thrust arrow per newton of thrust (m/N); hover thrust 1.16 N draws a 0.23 m arrow.
-THRUST_SCALE = 0.2
-#: Length of the external-force arrow per newton (m/N).
-FORCE_SCALE = 0.5
-#: Length of the wind arrow per m/s of wind (m per m/s).
-WIND_SCALE = 0.2
-#: Length of the recent-path trail drawn behind the vehicle (s); at most 100 points per sample.
-TRAIL_SECONDS = 2.0
-#: Default rate of a recording (Hz); :func:`default_stride` picks the log stride that comes closest.
-DEFAULT_RATE_HZ = 50.0
 
 # colours (RGBA)
 _FRONT = (230, 60, 50, 255)
@@ -94,149 +89,6 @@ _WIND = (90, 190, 230, 255)
 _AXES3 = [(220, 50, 50, 255), (50, 170, 60, 255), (50, 90, 220, 255)]
 _ROTOR6 = [(228, 26, 28, 255), (55, 126, 184, 255), (77, 175, 74, 255),
            (152, 78, 163, 255), (255, 127, 0, 255), (166, 86, 40, 255)]
-
-
-# ---- pure helpers ------------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class BodyModel:
-    """What is drawn of the airframe, in the FRD body frame.
-
-    Attributes
-    ----------
-    rotor_pos_b : (6, 3) rotor hub positions ``p_i`` (m)
-    thrust_dir_b : (6, 3) unit thrust directions ``u_i``
-    spin : (6,) ``c_i`` (+1 counter-clockwise seen from above)
-    arm_strips : (6, 2, 3) one segment per arm, centre → hub (m)
-    disc_radius : rotor disc radius (m), 0.4 arm length (discs of neighbouring arms do not overlap)
-    disc_quat_xyzw : (6, 4) Rerun quaternions turning a cylinder's +z axis onto ``−u_i`` (scalar last)
-    hub_half_size : (3,) half extents of the central box (m)
-    """
-
-    rotor_pos_b: np.ndarray
-    thrust_dir_b: np.ndarray
-    spin: np.ndarray
-    arm_strips: np.ndarray
-    disc_radius: float
-    disc_quat_xyzw: np.ndarray
-    hub_half_size: np.ndarray
-
-
-def _quat_from_z(v: np.ndarray) -> np.ndarray:
-    """Scalar-first unit quaternions (n, 4) of the shortest rotations taking ``e_z`` onto the unit vectors ``v``."""
-    v = np.asarray(v, dtype=float)
-    z = np.array([0.0, 0.0, 1.0])
-    axis = np.cross(z, v)
-    w = 1.0 + v @ z
-    q = np.concatenate([w[:, None], axis], axis=1)
-    anti = w < 1e-9                      # v = −e_z: any half turn about a horizontal axis
-    q[anti] = [0.0, 1.0, 0.0, 0.0]
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
-def body_model(vehicle: VehicleConfig) -> BodyModel:
-    """The airframe drawing of ``vehicle`` (rotor geometry of docs/vehicle.md §2, body frame FRD).
-
-    Parameters
-    ----------
-    vehicle : vehicle configuration (arm length, cant, spins)
-
-    Returns
-    -------
-    BodyModel
-    """
-    rg = rotor_geometry(vehicle)
-    pos = np.asarray(rg.position, dtype=float)
-    u = np.asarray(rg.direction, dtype=float)
-    arms = np.stack([np.zeros_like(pos), pos], axis=1)
-    length = float(vehicle.geometry.arm_length)
-    return BodyModel(
-        rotor_pos_b=pos, thrust_dir_b=u, spin=np.asarray(rg.spin, dtype=float), arm_strips=arms,
-        disc_radius=0.4 * length, disc_quat_xyzw=rerun_quaternion(_quat_from_z(-u)),
-        hub_half_size=np.array([0.25, 0.25, 0.08]) * length)
-
-
-def quat_nb_from_euler(euler: np.ndarray) -> np.ndarray:
-    """Quaternions ``q_nb = [w, x, y, z]`` (body FRD → NED) of ZYX Euler angles, ``R = Rz(ψ) Ry(θ) Rx(φ)`` (Eq. 1).
-
-    Vectorised twin of :func:`fahex_sitl.model.rotation.euler_to_quat`.
-
-    Parameters
-    ----------
-    euler : (n, 3) or (3,) roll φ, pitch θ, yaw ψ (rad)
-
-    Returns
-    -------
-    (n, 4) or (4,) unit quaternions, scalar first
-    """
-    e = np.asarray(euler, dtype=float)
-    h = 0.5 * e
-    cr, sr = np.cos(h[..., 0]), np.sin(h[..., 0])
-    cp, sp = np.cos(h[..., 1]), np.sin(h[..., 1])
-    cy, sy = np.cos(h[..., 2]), np.sin(h[..., 2])
-    return np.stack([cr * cp * cy + sr * sp * sy,
-                     sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy], axis=-1)
-
-
-def rerun_quaternion(q_wxyz: np.ndarray) -> np.ndarray:
-    """Reorder scalar-first quaternions ``[w, x, y, z]`` (this project) into Rerun's scalar-last ``[x, y, z, w]``.
-
-    Parameters
-    ----------
-    q_wxyz : (..., 4) quaternions, scalar first
-
-    Returns
-    -------
-    (..., 4) the same quaternions, scalar last
-    """
-    q = np.asarray(q_wxyz, dtype=float)
-    return np.concatenate([q[..., 1:4], q[..., 0:1]], axis=-1)
-
-
-def rotor_thrust_vectors(rotor_speed: np.ndarray, k_t: float, thrust_dir_b: np.ndarray,
-                         scale: float = THRUST_SCALE) -> np.ndarray:
-    """Thrust arrows ``scale · k_t ω_i² u_i`` in the body frame.
-
-    Parameters
-    ----------
-    rotor_speed : (n, 6) or (6,) rotor speeds ω_i (rad/s)
-    k_t : thrust coefficient (N s²)
-    thrust_dir_b : (6, 3) unit thrust directions ``u_i`` (FRD)
-    scale : arrow length per newton (m/N)
-
-    Returns
-    -------
-    (n, 6, 3) or (6, 3) arrow vectors (m, body FRD)
-    """
-    w = np.asarray(rotor_speed, dtype=float)
-    return (scale * k_t * w * w)[..., None] * np.asarray(thrust_dir_b, dtype=float)
-
-
-def default_stride(dt: float, rate_hz: float = DEFAULT_RATE_HZ) -> int:
-    """Stride through a log sampled every ``dt`` seconds that gives about ``rate_hz`` (10 for a 500 Hz log)."""
-    return max(1, int(round(1.0 / (rate_hz * dt))))
-
-
-def sim_time_ns(t_s: np.ndarray) -> np.ndarray:
-    """Simulated times (s) as ``timedelta64[ns]``, rounded to the nanosecond.
-
-    The engine's clock is a sum of physics steps, so ``t`` is 1.0219999999998 where 1.022 is meant; Rerun would
-    truncate that to 1.021999999 s. Rounding keeps the timeline on the control ticks.
-    """
-    return np.round(np.asarray(t_s, dtype=float) * 1e9).astype(np.int64).astype("timedelta64[ns]")
-
-
-def _trail(points: np.ndarray, n: int, max_points: int = 100) -> np.ndarray:
-    """Per row ``i``, a strip through the ``n`` points ending at ``points[i]``, thinned to ``max_points``.
-
-    Returns an (rows, m, 3) array, ``m = min(n, max_points)``; rows near the start repeat ``points[0]`` (a zero-length
-    first segment), which keeps the strips one fixed-size array (fast to send) and costs nothing to draw.
-    """
-    m = max(2, min(int(n), int(max_points)))
-    offsets = np.round(np.linspace(-(n - 1), 0, m)).astype(np.int64)
-    idx = np.clip(np.arange(points.shape[0])[:, None] + offsets[None, :], 0, None)
-    return points[idx]
 
 
 # ---- blueprint ---------------------------------------------------------------------------------------------------
@@ -308,6 +160,135 @@ def _series_style(rec: rr.RecordingStream, path: str, names: Sequence[str],
 
 
 # ---- whole-flight recording ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Flight:
+    """The logged columns of a finished run, every ``stride``-th row, as float arrays (names as ``loop.logged``)."""
+
+    t: np.ndarray
+    pos: np.ndarray
+    euler: np.ndarray
+    ref_pos: np.ndarray
+    ref_yaw: np.ndarray
+    att_ref: np.ndarray
+    wrench_cmd: np.ndarray
+    wrench: np.ndarray
+    omega: np.ndarray
+    n_sat: np.ndarray
+    tension: np.ndarray
+    dist_force: np.ndarray
+    dist_torque: np.ndarray
+    wind: np.ndarray
+    cable_q: np.ndarray
+    cable_length: np.ndarray | None     # (n,) winch length at each row, None without a payload
+    sample_dt: float                    # simulated seconds between two rows
+
+    @classmethod
+    def read(cls, loop: ClosedLoop, stride: int) -> "_Flight":
+        sel = slice(0, int(loop.log_rows), stride)
+
+        def col(name: str) -> np.ndarray:
+            return np.ascontiguousarray(loop.logged(name)[sel], dtype=float)
+
+        p = np.asarray(loop.p, dtype=float)
+        t = col("t")[:, 0]
+        length = np.array([winch(float(ti), p)[0] for ti in t]) if p[L.P_PAY_ON] != 0.0 else None
+        return cls(t=t, pos=col("pos"), euler=col("euler"), ref_pos=col("ref_pos"), ref_yaw=col("ref_yaw")[:, 0],
+                   att_ref=col("att_ref"), wrench_cmd=col("wrench_cmd"), wrench=col("wrench"),
+                   omega=col("rotor_speed"), n_sat=col("n_sat")[:, 0], tension=col("tension")[:, 0],
+                   dist_force=col("dist_force"), dist_torque=col("dist_torque"), wind=col("wind"),
+                   cable_q=col("cable_q"), cable_length=length, sample_dt=float(loop.dt) * stride)
+
+
+class _ColumnSender:
+    """Sends whole columns on the ``sim_time`` timeline of one recording, and their static styles."""
+
+    def __init__(self, rec: rr.RecordingStream, t: np.ndarray):
+        self.rec = rec
+        self.times = rr.TimeColumn(TIMELINE, duration=sim_time_ns(t))
+
+    def send(self, entity: str, columns: Any) -> None:
+        self.rec.send_columns(entity, indexes=[self.times], columns=columns)
+
+    def static(self, entity: str, archetype: Any) -> None:
+        self.rec.log(entity, archetype, static=True)
+
+    def series(self, entity: str, values: np.ndarray, names: Sequence[str],
+               colors: Sequence[tuple[int, int, int, int]] | None = None) -> None:
+        self.send(entity, rr.Scalars.columns(scalars=np.ascontiguousarray(values)))
+        _series_style(self.rec, entity, names, colors)
+
+
+def _send_vehicle(s: _ColumnSender, f: _Flight, vehicle: VehicleConfig, model: BodyModel) -> None:
+    """The airframe, its pose and its rotor thrust arrows."""
+    _log_static_scene(s.rec, model)
+    n = f.t.shape[0]
+    q = rerun_quaternion(quat_nb_from_euler(f.euler))
+    s.send("world/vehicle", rr.Transform3D.columns(translation=f.pos, quaternion=q))
+    thrust = rotor_thrust_vectors(f.omega, vehicle.rotors.k_t, model.thrust_dir_b).reshape(-1, 3)
+    s.send("world/vehicle/thrust", rr.Arrows3D.columns(
+        vectors=thrust, origins=np.tile(model.rotor_pos_b, (n, 1))).partition(np.full(n, 6)))
+
+
+def _send_paths(s: _ColumnSender, f: _Flight, setpoints: Any) -> None:
+    """The flown path and its trail, the reference path and the current reference, the optional setpoints."""
+    s.static("world/path", rr.LineStrips3D([f.pos], radii=0.01, colors=[_PATH]))
+    n_trail = max(2, int(round(TRAIL_SECONDS / max(f.sample_dt, 1e-9))))
+    s.send("world/path/trail", rr.LineStrips3D.columns(strips=trail(f.pos, n_trail)))
+    s.static("world/path/trail", rr.LineStrips3D.from_fields(radii=0.02, colors=[_TRAIL]))
+    s.static("world/reference", rr.LineStrips3D([f.ref_pos], radii=0.008, colors=[_REF]))
+    s.send("world/reference/current", rr.Points3D.columns(positions=f.ref_pos))
+    s.static("world/reference/current", rr.Points3D.from_fields(radii=0.05, colors=[_REF]))
+    if setpoints is not None:
+        sp = np.asarray(setpoints, dtype=float).reshape(-1, 3)
+        s.static("world/setpoints", rr.Points3D(sp, radii=0.07, colors=[_SETPOINT],
+                                                labels=[f"SP{i}" for i in range(len(sp))]))
+        if len(sp) > 1:
+            s.static("world/setpoints/legs", rr.LineStrips3D([sp], radii=0.005, colors=[_SETPOINT]))
+
+
+def _send_payload_and_forces(s: _ColumnSender, f: _Flight) -> None:
+    """The payload and its cable (with a payload), the external force and the wind (when not zero throughout)."""
+    if f.cable_length is not None:
+        pay = f.pos + f.cable_length[:, None] * f.cable_q
+        s.send("world/payload", rr.Points3D.columns(positions=pay))
+        s.static("world/payload", rr.Points3D.from_fields(radii=0.04, colors=[_PAYLOAD]))
+        s.send("world/payload/cable", rr.LineStrips3D.columns(strips=np.stack([f.pos, pay], axis=1)))
+        s.static("world/payload/cable", rr.LineStrips3D.from_fields(radii=0.004, colors=[_CABLE]))
+    s.send("world/disturbance/force", rr.Arrows3D.columns(vectors=FORCE_SCALE * f.dist_force, origins=f.pos))
+    s.static("world/disturbance/force", rr.Arrows3D.from_fields(radii=0.015, colors=[_DIST]))
+    if np.any(f.wind != 0.0):
+        s.send("world/wind", rr.Arrows3D.columns(vectors=WIND_SCALE * f.wind, origins=f.pos))
+        s.static("world/wind", rr.Arrows3D.from_fields(radii=0.012, colors=[_WIND]))
+
+
+def _send_series(s: _ColumnSender, f: _Flight) -> None:
+    """The time series of :func:`write_recording`'s Notes."""
+    pair = [(20, 120, 230, 255), (220, 40, 160, 255)]
+    for i, axis in enumerate(("north", "east", "down")):
+        s.series(f"plots/position_ned_m/{axis}", np.stack([f.pos[:, i], f.ref_pos[:, i]], axis=1),
+                 [axis, f"{axis} ref"], pair)
+    deg = 180.0 / math.pi
+    att_refs = (f.att_ref[:, 0], f.att_ref[:, 1], f.ref_yaw)
+    for i, axis in enumerate(("roll", "pitch", "yaw")):
+        s.series(f"plots/attitude_deg/{axis}", deg * np.stack([f.euler[:, i], att_refs[i]], axis=1),
+                 [axis, f"{axis} ref"], pair)
+    s.series("plots/rotor_speed_rad_s", f.omega, [f"ω{i + 1}" for i in range(6)], _ROTOR6)
+    ach_cmd = [(40, 160, 70, 255), (120, 120, 120, 255)]
+    for i, axis in enumerate(("x", "y", "z")):
+        s.series(f"plots/wrench/force_body_N/{axis}", np.stack([f.wrench[:, i], f.wrench_cmd[:, i]], axis=1),
+                 [f"F_{axis}", f"F_{axis} cmd"], ach_cmd)
+        s.series(f"plots/wrench/torque_body_Nm/{axis}",
+                 np.stack([f.wrench[:, 3 + i], f.wrench_cmd[:, 3 + i]], axis=1),
+                 [f"τ_{axis}", f"τ_{axis} cmd"], ach_cmd)
+    s.series("plots/disturbance/force_ned_N", f.dist_force, ["F_N", "F_E", "F_D"], _AXES3)
+    s.series("plots/disturbance/torque_body_Nm", f.dist_torque, ["τ_x", "τ_y", "τ_z"], _AXES3)
+    s.series("plots/disturbance/wind_ned_m_s", f.wind, ["wind N", "wind E", "wind D"], _AXES3)
+    s.series("plots/saturated_rotors", f.n_sat[:, None], ["saturated rotors"])
+    if f.cable_length is not None:
+        s.series("plots/cable/tension_N", f.tension[:, None], ["tension (N)"], [_CABLE])
+        s.series("plots/cable/length_m", f.cable_length[:, None], ["cable length (m)"], [_PAYLOAD])
+
+
 def write_recording(loop: ClosedLoop, path: str | Path, *, name: str = "fahex_sitl", stride: int | None = None,
                     setpoints: np.ndarray | Sequence[Sequence[float]] | None = None) -> Path:
     """Write the logged flight of ``loop`` to a Rerun ``.rrd`` file (with a default blueprint).
@@ -350,113 +331,25 @@ def write_recording(loop: ClosedLoop, path: str | Path, *, name: str = "fahex_si
     k = default_stride(float(loop.dt)) if stride is None else int(stride)
     if k < 1:
         raise ValueError(f"stride: must be >= 1, got {stride}")
-    sel = slice(0, rows, k)
-
-    def col(name: str) -> np.ndarray:
-        return np.ascontiguousarray(loop.logged(name)[sel], dtype=float)
-
-    t = col("t")[:, 0]
-    n = t.shape[0]
-    pos = col("pos")
-    euler = col("euler")
-    ref_pos = col("ref_pos")
-    ref_yaw = col("ref_yaw")[:, 0]
-    att_ref = col("att_ref")
-    wrench_cmd = col("wrench_cmd")
-    wrench = col("wrench")
-    omega = col("rotor_speed")
-    n_sat = col("n_sat")[:, 0]
-    tension = col("tension")[:, 0]
-    dist_force = col("dist_force")
-    dist_torque = col("dist_torque")
-    wind = col("wind")
-    cable_q = col("cable_q")
-    p = np.asarray(loop.p, dtype=float)
-    has_payload = bool(p[L.P_PAY_ON] != 0.0)
+    f = _Flight.read(loop, k)
     vehicle: VehicleConfig = loop.vehicle
-    model = body_model(vehicle)
-
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    look, eye = _camera(np.vstack([pos, ref_pos]))
+    look, eye = _camera(np.vstack([f.pos, f.ref_pos]))
     rec = rr.RecordingStream(name)
-    rec.save(out, default_blueprint=make_blueprint(payload=has_payload, look_target=look, eye_position=eye))
+    rec.save(out, default_blueprint=make_blueprint(payload=f.cable_length is not None, look_target=look,
+                                                   eye_position=eye))
     try:
-        rec.send_recording_name(f"{name} ({t[-1]:.1f} s)")
-        times = rr.TimeColumn(TIMELINE, duration=sim_time_ns(t))
-
-        def send(entity: str, columns: Any) -> None:
-            rec.send_columns(entity, indexes=[times], columns=columns)
-
-        # 3D scene
-        _log_static_scene(rec, model)
-        q = rerun_quaternion(quat_nb_from_euler(euler))
-        send("world/vehicle", rr.Transform3D.columns(translation=pos, quaternion=q))
-        thrust = rotor_thrust_vectors(omega, vehicle.rotors.k_t, model.thrust_dir_b).reshape(-1, 3)
-        send("world/vehicle/thrust", rr.Arrows3D.columns(
-            vectors=thrust, origins=np.tile(model.rotor_pos_b, (n, 1))).partition(np.full(n, 6)))
-        rec.log("world/path", rr.LineStrips3D([pos], radii=0.01, colors=[_PATH]), static=True)
-        n_trail = max(2, int(round(TRAIL_SECONDS / max(float(loop.dt) * k, 1e-9))))
-        send("world/path/trail", rr.LineStrips3D.columns(strips=_trail(pos, n_trail)))
-        rec.log("world/path/trail", rr.LineStrips3D.from_fields(radii=0.02, colors=[_TRAIL]), static=True)
-        rec.log("world/reference", rr.LineStrips3D([ref_pos], radii=0.008, colors=[_REF]), static=True)
-        send("world/reference/current", rr.Points3D.columns(positions=ref_pos))
-        rec.log("world/reference/current", rr.Points3D.from_fields(radii=0.05, colors=[_REF]), static=True)
-        if setpoints is not None:
-            sp = np.asarray(setpoints, dtype=float).reshape(-1, 3)
-            rec.log("world/setpoints", rr.Points3D(sp, radii=0.07, colors=[_SETPOINT],
-                                                   labels=[f"SP{i}" for i in range(len(sp))]), static=True)
-            if len(sp) > 1:
-                rec.log("world/setpoints/legs", rr.LineStrips3D([sp], radii=0.005, colors=[_SETPOINT]),
-                        static=True)
-        if has_payload:
-            length = np.array([winch(float(ti), p)[0] for ti in t])
-            pay = pos + length[:, None] * cable_q
-            send("world/payload", rr.Points3D.columns(positions=pay))
-            rec.log("world/payload", rr.Points3D.from_fields(radii=0.04, colors=[_PAYLOAD]), static=True)
-            send("world/payload/cable", rr.LineStrips3D.columns(strips=np.stack([pos, pay], axis=1)))
-            rec.log("world/payload/cable", rr.LineStrips3D.from_fields(radii=0.004, colors=[_CABLE]), static=True)
-        send("world/disturbance/force", rr.Arrows3D.columns(vectors=FORCE_SCALE * dist_force, origins=pos))
-        rec.log("world/disturbance/force", rr.Arrows3D.from_fields(radii=0.015, colors=[_DIST]), static=True)
-        if np.any(wind != 0.0):
-            send("world/wind", rr.Arrows3D.columns(vectors=WIND_SCALE * wind, origins=pos))
-            rec.log("world/wind", rr.Arrows3D.from_fields(radii=0.012, colors=[_WIND]), static=True)
-
-        # time series
-        def series(entity: str, values: np.ndarray, names: Sequence[str],
-                   colors: Sequence[tuple[int, int, int, int]] | None = None) -> None:
-            send(entity, rr.Scalars.columns(scalars=np.ascontiguousarray(values)))
-            _series_style(rec, entity, names, colors)
-
-        pair = [(20, 120, 230, 255), (220, 40, 160, 255)]
-        for i, axis in enumerate(("north", "east", "down")):
-            series(f"plots/position_ned_m/{axis}", np.stack([pos[:, i], ref_pos[:, i]], axis=1),
-                   [axis, f"{axis} ref"], pair)
-        deg = 180.0 / math.pi
-        att_refs = (att_ref[:, 0], att_ref[:, 1], ref_yaw)
-        for i, axis in enumerate(("roll", "pitch", "yaw")):
-            series(f"plots/attitude_deg/{axis}", deg * np.stack([euler[:, i], att_refs[i]], axis=1),
-                   [axis, f"{axis} ref"], pair)
-        series("plots/rotor_speed_rad_s", omega, [f"ω{i + 1}" for i in range(6)], _ROTOR6)
-        ach_cmd = [(40, 160, 70, 255), (120, 120, 120, 255)]
-        for i, axis in enumerate(("x", "y", "z")):
-            series(f"plots/wrench/force_body_N/{axis}", np.stack([wrench[:, i], wrench_cmd[:, i]], axis=1),
-                   [f"F_{axis}", f"F_{axis} cmd"], ach_cmd)
-            series(f"plots/wrench/torque_body_Nm/{axis}",
-                   np.stack([wrench[:, 3 + i], wrench_cmd[:, 3 + i]], axis=1),
-                   [f"τ_{axis}", f"τ_{axis} cmd"], ach_cmd)
-        series("plots/disturbance/force_ned_N", dist_force, ["F_N", "F_E", "F_D"], _AXES3)
-        series("plots/disturbance/torque_body_Nm", dist_torque, ["τ_x", "τ_y", "τ_z"], _AXES3)
-        series("plots/disturbance/wind_ned_m_s", wind, ["wind N", "wind E", "wind D"], _AXES3)
-        series("plots/saturated_rotors", n_sat[:, None], ["saturated rotors"])
-        if has_payload:
-            series("plots/cable/tension_N", tension[:, None], ["tension (N)"], [_CABLE])
-            series("plots/cable/length_m", length[:, None], ["cable length (m)"], [_PAYLOAD])
+        rec.send_recording_name(f"{name} ({f.t[-1]:.1f} s)")
+        s = _ColumnSender(rec, f.t)
+        _send_vehicle(s, f, vehicle, body_model(vehicle))       # 3-D scene
+        _send_paths(s, f, setpoints)
+        _send_payload_and_forces(s, f)
+        _send_series(s, f)                                      # time series
         rec.flush()
     finally:
         rec.disconnect()
     return out
-
 
 # ---- live logging ---------------------------------------------------------------------------------------------------
 class LiveRecorder:
@@ -543,10 +436,7 @@ class LiveRecorder:
         omega = y[L.ROTOR]
         rec.log("world/vehicle/thrust", rr.Arrows3D(
             vectors=rotor_thrust_vectors(omega, self.k_t, self.model.thrust_dir_b), origins=self.model.rotor_pos_b))
-        w, x, yq, z = q
-        roll = math.atan2(2.0 * (w * x + yq * z), 1.0 - 2.0 * (x * x + yq * yq))
-        pitch = math.asin(min(1.0, max(-1.0, 2.0 * (w * yq - z * x))))
-        yaw = math.atan2(2.0 * (w * z + x * yq), 1.0 - 2.0 * (yq * yq + z * z))
+        roll, pitch, yaw = quat_to_euler(float(q[0]), float(q[1]), float(q[2]), float(q[3]))
         for i, axis in enumerate(("north", "east", "down")):
             rec.log(f"plots/position_ned_m/{axis}", rr.Scalars(pos[i]))
         for axis, a in zip(("roll", "pitch", "yaw"), (roll, pitch, yaw)):
@@ -577,135 +467,3 @@ class LiveRecorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-# ---- still picture (no viewer needed) ---------------------------------------------------------------------------
-def _enu(p_ned: np.ndarray) -> np.ndarray:
-    """NED → (east, north, up) for a right-handed matplotlib 3-D axes (a drawing convenience only)."""
-    p = np.asarray(p_ned, dtype=float)
-    return np.stack([p[..., 1], p[..., 0], -p[..., 2]], axis=-1)
-
-
-def render_preview(loop: ClosedLoop, path: str | Path, *, instants: Sequence[float] | None = None,
-                   close_up: float | None = None, body_scale: float = 2.5, dpi: int = 120) -> Path:
-    """A matplotlib still of the scene :func:`write_recording` draws, for documents and machines without a viewer.
-
-    Left: the flown path, the reference path, and the vehicle (arms, rotor thrust arrows, payload and cable,
-    external-force arrow) at a few instants, the airframe and its arrows enlarged ``body_scale`` times about the
-    vehicle's centre so that they read at the scale of the path. Right: one instant at true scale (the cable is cut
-    at the panel's edge).
-    The axes are east, north, up (= −down): matplotlib draws right-handed axes, NED is mapped for the picture only.
-
-    Parameters
-    ----------
-    loop : :class:`fahex_sitl.sitl.engine.ClosedLoop` after a logged run
-    path : output image (PNG)
-    instants : times (s) at which the vehicle is drawn (default: six spread over the run)
-    close_up : time (s) of the true-scale panel (default: the middle instant)
-    body_scale : enlargement of the airframe and its arrows in the overview
-    dpi : resolution
-
-    Returns
-    -------
-    Path of the written image
-    """
-    from matplotlib.figure import Figure  # no pyplot: no global figure state, no GUI backend
-
-    rows = int(loop.log_rows)
-    if rows <= 0:
-        raise ValueError("loop has no log rows")
-    t = loop.logged("t")[:, 0]
-    pos, euler, ref = loop.logged("pos"), loop.logged("euler"), loop.logged("ref_pos")
-    omega, cable_q, dist = loop.logged("rotor_speed"), loop.logged("cable_q"), loop.logged("dist_force")
-    p = np.asarray(loop.p, dtype=float)
-    has_payload = bool(p[L.P_PAY_ON] != 0.0)
-    model = body_model(loop.vehicle)
-    k_t = loop.vehicle.rotors.k_t
-    if instants is None:
-        instants = np.linspace(t[0], t[-1], 6)
-    idx = [int(np.clip(np.searchsorted(t, ti), 0, rows - 1)) for ti in instants]
-    ic = idx[len(idx) // 2] if close_up is None else int(np.clip(np.searchsorted(t, close_up), 0, rows - 1))
-    rot = [(220 / 255, 40 / 255, 50 / 255)] + [(0.27, 0.27, 0.31)] * 5
-
-    def draw_vehicle(ax, i: int, scale: float, labels: bool, cable_max: float = np.inf) -> None:
-        from ..model.rotation import quat_to_dcm
-
-        r_nb = quat_to_dcm(quat_nb_from_euler(euler[i]))
-        c = pos[i]
-        hubs = c + scale * model.rotor_pos_b @ r_nb.T
-        for j in range(6):
-            seg = _enu(np.stack([c, hubs[j]]))
-            ax.plot(*seg.T, color=rot[j], lw=2.0 if j == 0 else 1.4)
-            # rotor disc: circle normal to the thrust direction
-            u = r_nb @ model.thrust_dir_b[j]
-            a = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
-            a /= np.linalg.norm(a)
-            b = np.cross(u, a)
-            th = np.linspace(0, 2 * np.pi, 25)[:, None]
-            ring = hubs[j] + scale * model.disc_radius * (np.cos(th) * a + np.sin(th) * b)
-            ax.plot(*_enu(ring).T, color=("tab:green" if model.spin[j] > 0 else "tab:blue"), lw=0.7)
-        arrows = scale * rotor_thrust_vectors(omega[i], k_t, model.thrust_dir_b) @ r_nb.T
-        e0, ev = _enu(hubs), _enu(arrows)
-        ax.quiver(*e0.T, *ev.T, color="orange", lw=1.3, arrow_length_ratio=0.25)
-        if labels:
-            for j in range(6):
-                ax.text(*_enu(hubs[j] + 0.35 * scale * model.rotor_pos_b[j] @ r_nb.T), str(j + 1), fontsize=8)
-        if has_payload:
-            length = winch(float(t[i]), p)[0]
-            pay = c + min(length, cable_max) * cable_q[i]
-            ax.plot(*_enu(np.stack([c, pay])).T, color="k", lw=0.8)
-            if length <= cable_max:
-                ax.scatter(*_enu(pay), color=(0.47, 0.24, 0.08), s=25 if labels else 12, depthshade=False)
-            else:
-                ax.text(*_enu(pay), f"  cable: payload {length:.1f} m below", fontsize=8)
-        if np.any(dist[i] != 0.0):
-            ax.quiver(*_enu(c), *_enu(FORCE_SCALE * dist[i]), color="red", lw=2.0, arrow_length_ratio=0.2)
-
-    fig = Figure(figsize=(13, 6.2))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
-    ax.plot(*_enu(pos).T, color="tab:blue", lw=1.2, label="flown path")
-    ax.plot(*_enu(ref).T, color=(0.86, 0.16, 0.63), lw=1.0, ls="--", label="reference")
-    for i in idx:
-        draw_vehicle(ax, i, body_scale, labels=False)
-        ax.text(*_enu(pos[i] + [0.0, 0.0, -0.45]), f"{t[i]:.1f} s", fontsize=8)
-    pts = [pos, ref]
-    if has_payload:
-        pts.append(pos + np.array([winch(float(ti), p)[0] for ti in t])[:, None] * cable_q)
-    allp = _enu(np.vstack(pts))
-    lo, hi = allp.min(axis=0) - 0.5, allp.max(axis=0) + 0.5
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_zlim(lo[2], hi[2])
-    ax.set_box_aspect(hi - lo)
-    ax.set_xlabel("east (m)")
-    ax.set_ylabel("north (m)")
-    ax.set_zlabel("up = −down (m)")
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(f"Flight, {t[-1]:.0f} s (airframe and arrows ×{body_scale:g})", fontsize=10)
-    run = _enu(pos[-1] - pos[0])
-    azim = math.degrees(math.atan2(run[1], run[0])) - 70.0 if math.hypot(run[0], run[1]) > 0.5 else -125.0
-    ax.view_init(elev=26, azim=azim)     # looking across the main direction of flight
-
-    bx = fig.add_subplot(1, 2, 2, projection="3d")
-    span = 2.2 * float(loop.vehicle.geometry.arm_length)
-    draw_vehicle(bx, ic, 1.0, labels=True, cable_max=span)
-    c = _enu(pos[ic])
-    bx.set_xlim(c[0] - span, c[0] + span)
-    bx.set_ylim(c[1] - span, c[1] + span)
-    bx.set_zlim(c[2] - span, c[2] + span)
-    bx.set_box_aspect((1.0, 1.0, 1.0))
-    bx.set_xticks(np.round(c[0] + np.array([-0.2, 0.0, 0.2]), 2))
-    bx.set_yticks(np.round(c[1] + np.array([-0.2, 0.0, 0.2]), 2))
-    bx.set_zticks(np.round(c[2] + np.array([-0.2, 0.0, 0.2]), 2))
-    bx.set_xlabel("east (m)")
-    bx.set_ylabel("north (m)")
-    bx.set_zlabel("up (m)")
-    extra = ", external force (red)" if np.any(dist[ic] != 0.0) else ""
-    bx.set_title(f"t = {t[ic]:.1f} s at true scale: arm 1 red, discs green CCW / blue CW,\n"
-                 f"thrust arrows {THRUST_SCALE:g} m/N{extra}", fontsize=10)
-    bx.view_init(elev=20, azim=-125)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
-    return out
