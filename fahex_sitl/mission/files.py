@@ -222,16 +222,8 @@ def _as_float(value: Any, source: str, where: str, key: str) -> float:
     return float(value)
 
 
-def parse_plan(text: str, source: str = "<string>", *, validate: bool = True,
-               max_items: int = DEFAULT_MAX_ITEMS) -> tuple[Mission, PlannedHome | None]:
-    """Parse QGC ``.plan`` JSON into the flight plan and the planned home position.
-
-    Raises
-    ------
-    MissionFileError
-        On invalid JSON, a wrong ``fileType``/``version``, a ``ComplexItem``, a malformed item, a DO_JUMP to an
-        unknown ``doJumpId`` or (with ``validate``) an invalid item.
-    """
+def _plan_items(text: str, source: str) -> tuple[list, dict]:
+    """The ``mission.items`` list and the ``mission`` object of a ``.plan`` document, its header checked."""
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as err:
@@ -249,44 +241,43 @@ def parse_plan(text: str, source: str = "<string>", *, validate: bool = True,
     raw_items = mission_doc.get("items")
     if not isinstance(raw_items, list):
         raise MissionFileError(source, "mission.items", "missing or not a list")
+    return raw_items, mission_doc
 
-    items: list[MissionItem] = []
-    where_of: list[str] = []
-    jump_ids: dict[int, int] = {}
-    for i, raw in enumerate(raw_items):
-        where = f"mission.items[{i}]"
-        if not isinstance(raw, dict):
-            raise MissionFileError(source, where, "expected an object")
-        kind = raw.get("type")
-        if kind == "ComplexItem":
-            raise MissionFileError(source, where, f"ComplexItem {raw.get('complexItemType', '?')!r} is not "
-                                                  "supported; only SimpleItem (expand it in QGroundControl)")
-        if kind != "SimpleItem":
-            raise MissionFileError(source, where, f"type: expected 'SimpleItem', got {kind!r}")
-        for key in ("command", "frame", "params"):
-            if key not in raw:
-                raise MissionFileError(source, where, f"missing {key!r}")
-        command = _as_int(raw["command"], source, where, "command")
-        frame = _as_int(raw["frame"], source, where, "frame")
-        if not (0 <= frame <= 255 and 0 <= command <= 65535):
-            raise MissionFileError(source, where, f"frame {frame} or command {command} out of range")
-        params = raw["params"]
-        if not isinstance(params, list) or len(params) != 7:
-            raise MissionFileError(source, where, "params: expected a list of 7 numbers/null")
-        values = [_as_float(v, source, where, f"params[{k}]") for k, v in enumerate(params)]
-        auto = raw.get("autoContinue", True)
-        if auto not in (True, False, 0, 1):
-            raise MissionFileError(source, where, f"autoContinue: expected true/false, got {auto!r}")
-        seq = len(items)
-        if "doJumpId" in raw and raw["doJumpId"] is not None:
-            jid = _as_int(raw["doJumpId"], source, where, "doJumpId")
-            if jid in jump_ids:
-                raise MissionFileError(source, where, f"doJumpId {jid} repeated (also items[{jump_ids[jid]}])")
-            jump_ids[jid] = seq
-        items.append(MissionItem.from_floats(seq, frame, command, values, current=int(seq == 0),
-                                             autocontinue=int(bool(auto))))
-        where_of.append(where)
 
+def _plan_item(raw: Any, seq: int, source: str, where: str) -> tuple[MissionItem, int | None]:
+    """One ``SimpleItem`` as item ``seq``, and its ``doJumpId`` (None if it has none)."""
+    if not isinstance(raw, dict):
+        raise MissionFileError(source, where, "expected an object")
+    kind = raw.get("type")
+    if kind == "ComplexItem":
+        raise MissionFileError(source, where, f"ComplexItem {raw.get('complexItemType', '?')!r} is not "
+                                              "supported; only SimpleItem (expand it in QGroundControl)")
+    if kind != "SimpleItem":
+        raise MissionFileError(source, where, f"type: expected 'SimpleItem', got {kind!r}")
+    for key in ("command", "frame", "params"):
+        if key not in raw:
+            raise MissionFileError(source, where, f"missing {key!r}")
+    command = _as_int(raw["command"], source, where, "command")
+    frame = _as_int(raw["frame"], source, where, "frame")
+    if not (0 <= frame <= 255 and 0 <= command <= 65535):
+        raise MissionFileError(source, where, f"frame {frame} or command {command} out of range")
+    params = raw["params"]
+    if not isinstance(params, list) or len(params) != 7:
+        raise MissionFileError(source, where, "params: expected a list of 7 numbers/null")
+    values = [_as_float(v, source, where, f"params[{k}]") for k, v in enumerate(params)]
+    auto = raw.get("autoContinue", True)
+    if auto not in (True, False, 0, 1):
+        raise MissionFileError(source, where, f"autoContinue: expected true/false, got {auto!r}")
+    jid = None
+    if "doJumpId" in raw and raw["doJumpId"] is not None:
+        jid = _as_int(raw["doJumpId"], source, where, "doJumpId")
+    item = MissionItem.from_floats(seq, frame, command, values, current=int(seq == 0), autocontinue=int(bool(auto)))
+    return item, jid
+
+
+def _resolve_jumps(items: list[MissionItem], where_of: list[str], jump_ids: dict[int, int],
+                   source: str) -> list[MissionItem]:
+    """The items with each DO_JUMP's target turned from a ``doJumpId`` into the sequence number of that item."""
     resolved = []
     for it, where in zip(items, where_of):
         if it.command == _JUMP:
@@ -297,18 +288,46 @@ def parse_plan(text: str, source: str = "<string>", *, validate: bool = True,
                 raise MissionFileError(source, where, f"DO_JUMP to doJumpId {int(it.param1)}, which no item has")
             it = it.replace(param1=float(target))
         resolved.append(it)
-    mission = Mission(tuple(resolved))
+    return resolved
+
+
+def _planned_home(mission_doc: dict, source: str) -> PlannedHome | None:
+    raw_home = mission_doc.get("plannedHomePosition")
+    if raw_home is None:
+        return None
+    if not isinstance(raw_home, list) or len(raw_home) != 3:
+        raise MissionFileError(source, "mission.plannedHomePosition", "expected [lat, lon, alt]")
+    lat, lon, alt = (_as_float(v, source, "mission.plannedHomePosition", "value") for v in raw_home)
+    return PlannedHome(lat, lon, alt)
+
+
+def parse_plan(text: str, source: str = "<string>", *, validate: bool = True,
+               max_items: int = DEFAULT_MAX_ITEMS) -> tuple[Mission, PlannedHome | None]:
+    """Parse QGC ``.plan`` JSON into the flight plan and the planned home position.
+
+    Raises
+    ------
+    MissionFileError
+        On invalid JSON, a wrong ``fileType``/``version``, a ``ComplexItem``, a malformed item, a DO_JUMP to an
+        unknown ``doJumpId`` or (with ``validate``) an invalid item.
+    """
+    raw_items, mission_doc = _plan_items(text, source)
+    items: list[MissionItem] = []
+    where_of: list[str] = []
+    jump_ids: dict[int, int] = {}
+    for i, raw in enumerate(raw_items):
+        where = f"mission.items[{i}]"
+        item, jid = _plan_item(raw, len(items), source, where)
+        if jid is not None:
+            if jid in jump_ids:
+                raise MissionFileError(source, where, f"doJumpId {jid} repeated (also items[{jump_ids[jid]}])")
+            jump_ids[jid] = item.seq
+        items.append(item)
+        where_of.append(where)
+    mission = Mission(tuple(_resolve_jumps(items, where_of, jump_ids, source)))
     if validate:
         _validate(mission, source, where_of, max_items)
-
-    home = None
-    raw_home = mission_doc.get("plannedHomePosition")
-    if raw_home is not None:
-        if not isinstance(raw_home, list) or len(raw_home) != 3:
-            raise MissionFileError(source, "mission.plannedHomePosition", "expected [lat, lon, alt]")
-        lat, lon, alt = (_as_float(v, source, "mission.plannedHomePosition", "value") for v in raw_home)
-        home = PlannedHome(lat, lon, alt)
-    return mission, home
+    return mission, _planned_home(mission_doc, source)
 
 
 def _read_text(path: Path) -> str:
