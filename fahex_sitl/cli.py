@@ -363,19 +363,19 @@ def _engine_options(p: argparse.ArgumentParser) -> None:
 def cmd_bench(args: argparse.Namespace) -> int:
     """Speed figures (the README's speed table); ``--soak``: memory growth and clock drift over hours of flight."""
     if args.soak is not None:
-        from .soak import passed, run_soak
+        from .perf.soak import report_failures, run_soak
 
         data = run_soak(args.soak)
         data.pop("daemon", None)
         _emit(args, data, "\n".join(f"{k:32s} {v}" for k, v in data.items()))
-        return 0 if passed(data) else 1
+        return report_failures(data)
     if args.campaign:
-        from .campaign.bench import bench_campaign
+        from .perf.campaign import bench_campaign
 
         data = bench_campaign(flights=48 if args.quick else 96)
         _emit(args, data, "\n".join(f"{k:48s} {v:10.3f}" for k, v in data.items()))
         return 0
-    from .bench import run_benchmarks
+    from .perf.bench import run_benchmarks
 
     data = run_benchmarks(quick=args.quick, design=args.design, sitl=not args.no_sitl)
     lines = [f"{k:32s} {v:10.3f}" for k, v in data.items()]

@@ -1,5 +1,7 @@
 """Shared helpers of the SITL tests: spawn ``fahex-sitl run`` with the test's own link options (most tests use the
-public ``fahex_sitl`` fixture instead), warm the numba cache, and small raw-pymavlink client steps. Every wait is on a condition with a generous deadline, never a bare sleep.
+public ``fahex_sitl`` fixture instead), warm the numba cache, and small
+raw-pymavlink client steps (the public :class:`fahex_sitl.testing.gcs.Gcs` on a test's connection). Every wait
+is on a condition with a generous deadline, never a bare sleep.
 """
 
 from __future__ import annotations
@@ -8,22 +10,18 @@ import contextlib
 import math
 import os
 import socket
-import time
 from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink import mavutil  # noqa: E402
-
 from fahex_sitl import testing  # noqa: E402
 from fahex_sitl.testing import free_udp_port, sitl_command  # noqa: E402,F401 - re-exported for the tests
+from fahex_sitl.testing.gcs import GCS_COMPID, GCS_SYSID, Gcs  # noqa: E402
+from fahex_sitl.testing.gcs import mavlink  # noqa: E402,F401 - the MAVLink 2 dialect, re-exported for the tests
 
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "missions"
-mavlink = mavutil.mavlink
-if getattr(mavlink, "WIRE_PROTOCOL_VERSION", "1.0") != "2.0":  # pymavlink imported earlier without MAVLINK20
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink  # type: ignore[no-redef]
 
 
 def test_controllers(vehicle):
@@ -96,114 +94,43 @@ class Sitl(testing.Sitl):
         return self.log
 
 
-# ---- raw pymavlink client steps ----------------------------------------------------------------------------------
-def connect(url: str, sysid: int = 245, compid: int = 190):
-    return mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
+# ---- raw pymavlink client steps: the public ground station (fahex_sitl.testing.gcs) on a test's connection --------
+def connect(url: str, sysid: int = GCS_SYSID, compid: int = GCS_COMPID):
+    return Gcs.connect(url, sysid, compid).conn
 
 
 def wait_heartbeat(conn, timeout: float = 60.0, sysid: int | None = None):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
-        if hb is not None and hb.type != mavlink.MAV_TYPE_GCS and (sysid is None or hb.get_srcSystem() == sysid):
-            conn.target_system, conn.target_component = hb.get_srcSystem(), hb.get_srcComponent()
-            return hb
-    raise TimeoutError("no vehicle heartbeat")
+    return Gcs(conn).wait_heartbeat(timeout, sysid)
 
 
 def wait_msg(conn, types, cond=lambda m: True, timeout: float = 30.0, keepalive: bool = False):
-    """The first message of ``types`` satisfying ``cond`` (TimeoutError otherwise)."""
-    deadline = time.monotonic() + timeout
-    last_hb = 0.0
-    while time.monotonic() < deadline:
-        if keepalive and time.monotonic() - last_hb > 1.0:
-            conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            last_hb = time.monotonic()
-        m = conn.recv_match(type=types, blocking=True, timeout=0.2)
-        if m is not None and m.get_srcSystem() == conn.target_system and cond(m):
-            return m
-    raise TimeoutError(f"no {types} within {timeout} s")
+    """The first message of ``types`` from the vehicle satisfying ``cond`` (TimeoutError otherwise), whoever it is
+    addressed to; a GCS heartbeat every second with ``keepalive``."""
+    return Gcs(conn, keepalive_s=1.0 if keepalive else None).wait(types, cond, timeout, to_me=False)
 
 
 def drain(conn) -> int:
-    """Read and drop everything already received (a client that stopped reading has a full socket buffer, and
-    the kernel then drops what arrives next)."""
-    n = 0
-    while conn.recv_match(blocking=False) is not None:
-        n += 1
-    return n
+    """Read and drop everything already received (see :meth:`fahex_sitl.testing.gcs.Gcs.drain`)."""
+    return Gcs(conn).drain()
 
 
 def command(conn, cmd: int, *params: float, timeout: float = 5.0) -> int:
-    """COMMAND_LONG (retried) → MAV_RESULT."""
-    p = [float(x) for x in params] + [0.0] * (7 - len(params))
-    for attempt in range(3):
-        conn.mav.command_long_send(conn.target_system, conn.target_component, cmd, attempt, *p)
-        try:
-            ack = wait_msg(conn, "COMMAND_ACK", lambda m: m.command == cmd, timeout=timeout / 3)
-            return ack.result
-        except TimeoutError:
-            continue
-    raise TimeoutError(f"no COMMAND_ACK for {cmd}")
+    """COMMAND_LONG (three sends, confirmation 0, 1, 2) → MAV_RESULT."""
+    return Gcs(conn).command(cmd, *params, timeout=timeout)
 
 
 def read_all_params(conn, timeout: float = 30.0) -> dict[str, float]:
-    conn.mav.param_request_list_send(conn.target_system, conn.target_component)
-    got: dict[int, tuple[str, float]] = {}
-    count = None
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and (count is None or len(got) < count):
-        m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
-        if m is None:
-            if count is not None:
-                for i in [i for i in range(count) if i not in got][:10]:
-                    conn.mav.param_request_read_send(conn.target_system, conn.target_component, b"", i)
-            continue
-        count = m.param_count
-        got[m.param_index] = (m.param_id, m.param_value)
-    assert count is not None and len(got) == count, f"params {len(got)}/{count}"
-    return {n: v for n, v in got.values()}
+    return Gcs(conn).read_params(timeout)
 
 
 def upload_mission(conn, mission, timeout: float = 20.0) -> int:
     """Upload with MISSION_ITEM_INT; returns the final MISSION_ACK type."""
-    n = len(mission)
-    drain(conn)
-    conn.mav.mission_count_send(conn.target_system, conn.target_component, n, 0)
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        m = conn.recv_match(type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], blocking=True,
-                            timeout=0.5)
-        if m is None or m.get_srcSystem() != conn.target_system or m.target_system != conn.mav.srcSystem:
-            continue
-        if m.get_type() == "MISSION_ACK":
-            return m.type
-        conn.mav.send(mission[m.seq].to_mission_item_int(conn.target_system, conn.target_component))
-    raise TimeoutError("upload did not finish")
+    return Gcs(conn).upload_mission(mission, timeout)
 
 
 def download_mission(conn, timeout: float = 20.0):
     """Download the flight plan (MISSION_REQUEST_LIST / _INT); returns a Mission."""
-    from fahex_sitl.mission.items import Mission, MissionItem
-
-    drain(conn)
-    conn.mav.mission_request_list_send(conn.target_system, conn.target_component, 0)
-    cnt = wait_msg(conn, "MISSION_COUNT", lambda m: m.target_system == conn.mav.srcSystem, timeout=timeout)
-    items = []
-    for seq in range(cnt.count):
-        for _ in range(5):
-            conn.mav.mission_request_int_send(conn.target_system, conn.target_component, seq, 0)
-            try:
-                it = wait_msg(conn, "MISSION_ITEM_INT", lambda m: m.seq == seq, timeout=2.0)
-                break
-            except TimeoutError:
-                continue
-        else:
-            raise TimeoutError(f"item {seq} not downloaded")
-        items.append(MissionItem.from_mission_item_int(it).replace(current=0))
-    conn.mav.mission_ack_send(conn.target_system, conn.target_component, 0, 0)
-    return Mission(tuple(items))
+    return Gcs(conn).download_mission(timeout)
 
 
 def near(a: float, b: float, tol: float) -> bool:

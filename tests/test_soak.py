@@ -1,6 +1,6 @@
 """Soak and crash safety: a short as-fast-as-possible soak with a looping mission keeps the SITL's
 memory flat and its counters clean; a SITL killed with SIGKILL mid-flight leaves a ``.tlog`` readable up to its last
-second, both directions included. The one-hour soak is ``python -m fahex_sitl.soak --hours 1``."""
+second, both directions included. The one-hour soak is ``fahex-sitl bench --soak 1``."""
 
 from __future__ import annotations
 
@@ -27,20 +27,32 @@ def _warm():
 
 
 def test_short_soak_memory_flat_and_no_errors():
-    from fahex_sitl.soak import passed, run_soak
+    from fahex_sitl.perf.soak import failures, run_soak
 
     out = run_soak(sim_hours=10 / 60, sample_s=0.25, max_wall_s=120.0)
     print({k: v for k, v in out.items() if k != "daemon"})
-    assert out["stop_reason"] == "sim_duration"
+    assert not failures(out), failures(out)     # the soak's criterion: the whole time flown, flat memory, no error
     assert abs(out["sim_clock_drift_s"]) < 0.05                      # one 40 ms chunk at most
     assert out["mission_loops"] >= 3                                   # it really flew the loop
     assert out["armed_at_end"] is True
     assert out["rss_samples"] >= 4
-    assert out["memory_growth_mb"] < 10.0
-    assert out["error_total"] == 0, out["errors"]
-    assert passed(out)
     assert out["daemon"].get("handler_errors", 0) == 0 and out["daemon"].get("loop_errors", 0) == 0
     assert not out["warnings"], out["warnings"]
+
+
+def test_soak_criterion_names_what_fails():
+    """The criterion (one place: ``perf.soak.failures``) on the figures of a run that stopped early, counted errors
+    and grew: each reason is named; the same figures within the limits pass."""
+    from fahex_sitl.perf.soak import MAX_GROWTH_MB, failures, passed
+
+    good = {"stop_reason": "sim_duration", "error_total": 0, "errors": {}, "memory_growth_mb": MAX_GROWTH_MB - 0.1}
+    assert failures(good) == [] and passed(good)
+    bad = {"stop_reason": "signal", "error_total": 2, "errors": {"handler_errors": 2},
+           "memory_growth_mb": MAX_GROWTH_MB}
+    got = failures(bad)
+    assert len(got) == 3 and not passed(bad)
+    assert "'signal'" in got[0] and "handler_errors" in got[1] and "memory grew" in got[2]
+    assert not passed({**good, "memory_growth_mb": math.nan})        # no RSS sample: not flat, not passed
 
 
 def _walk_tlog(data: bytes):

@@ -7,5 +7,6 @@ cluster (docs/design.md, "Campaigns").
 ``store``   rows appended as they complete, reruns skip them; Parquet and CSV tables
 ``report``  per-combination summary, the μ comparison, figures
 ``run``     ``fahex-sitl campaign``
-``bench``   ``fahex-sitl bench --campaign``
+
+Its speed figures (``fahex-sitl bench --campaign``) are in :mod:`fahex_sitl.perf.campaign`.
 """
