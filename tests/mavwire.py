@@ -2,15 +2,7 @@
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MAVLINK20", "1")
-
-from pymavlink import mavutil  # noqa: E402
-
-mavlink = mavutil.mavlink
-if getattr(mavlink, "WIRE_PROTOCOL_VERSION", "1.0") != "2.0":  # pymavlink imported earlier without MAVLINK20
-    from pymavlink.dialects.v20 import common as mavlink  # type: ignore[no-redef]
+from fahex_sitl.testing.gcs import mavlink  # the MAVLink 2 dialect, whatever imported pymavlink first
 
 
 class Wire:

@@ -76,9 +76,7 @@ def bench_design(runs: int = 3) -> dict:
                 times.append(time.perf_counter() - t0)
                 if r.returncode != 0:
                     raise RuntimeError(f"fahex-sitl {key} failed: {r.stderr.strip().splitlines()[-1:]}")
-        out[f"{key}_seconds"] = float(np.median(times))
-        out[f"{key}_seconds_min"] = float(np.min(times))
-        out[f"{key}_seconds_max"] = float(np.max(times))
+        out.update(spread(f"{key}_seconds", times))
         out[f"{key}_runs"] = runs
     return out
 
