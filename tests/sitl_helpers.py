@@ -1,7 +1,7 @@
 """Shared helpers of the SITL tests: spawn ``fahex-sitl run`` with the test's own link options (most tests use the
-public ``fahex_sitl`` fixture instead), warm the numba cache, and small
-raw-pymavlink client steps (the public :class:`fahex_sitl.testing.gcs.Gcs` on a test's connection). Every wait
-is on a condition with a generous deadline, never a bare sleep.
+public ``fahex_sitl`` fixture instead), warm the numba cache, and small raw-pymavlink client steps (the public
+:class:`fahex_sitl.testing.gcs.Gcs` on a test's connection). Every wait is on a condition with a generous deadline,
+never a bare sleep.
 """
 
 from __future__ import annotations

@@ -11,13 +11,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from ..testing import free_udp_port
 from ..testing.gcs import Gcs
 
 __all__ = ["SitlProcess", "grid_mission", "looping_mission"]
@@ -28,9 +28,7 @@ class SitlProcess:
     exits, ``t_start`` the wall clock (``perf_counter``) at its start."""
 
     def __init__(self, *args: str, speedup: float = 1.0):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            self.port = s.getsockname()[1]
+        self.port = free_udp_port()      # below the kernel's ephemeral range: no client socket takes it meanwhile
         self.tmp = tempfile.TemporaryDirectory(prefix="fahex_bench_")
         self.stats_path = Path(self.tmp.name) / "stats.json"
         cmd = [sys.executable, "-m", "fahex_sitl.cli", "run", "--no-gcs", "--no-api", "--quiet",
