@@ -35,8 +35,11 @@ def test_bench_prints_rk4_figure():
     """``bench --quick --json --no-sitl``: every figure a median of ``runs`` runs with its min and max beside it."""
     data = json.loads(run_cli("bench", "--quick", "--json", "--no-sitl"))
     assert data["runs"] >= 3
-    for name in ("rk4_us_per_step", "rk4_payload_us_per_step", "rk4_us_per_python_call", "rtf", "rtf_payload"):
+    names = ("rk4_us_per_step", "rk4_payload_us_per_step", "rk4_us_per_python_call", "rtf", "rtf_payload")
+    for name in names:
         assert 0.0 < data[f"{name}_min"] <= data[name] <= data[f"{name}_max"], name
+    # the fields the README's speed table quotes, and no others
+    assert set(data) == {"runs"} | {f"{n}{s}" for n in names for s in ("", "_min", "_max")}
 
 
 def test_scenario_metrics_have_units_and_named_disturbances():

@@ -1,6 +1,7 @@
 """The public ground station (``fahex_sitl.testing.gcs.Gcs``) that the tests, the bench and the soak share, against
 one real SITL: command results as the vehicle gives them, message intervals on and off, parameters (REAL32 and PX4's
-bytewise INT32), and a mission round trip, accepted and refused, with the plain and the retrying client."""
+bytewise INT32), and a mission round trip, accepted and refused, with the plain and the retrying client; and two of
+the bench's SITL figures, measured through it."""
 
 from __future__ import annotations
 
@@ -59,3 +60,18 @@ def test_mission_round_trip_and_refusal(gcs, retry_s):
     bad[3] = bad[3].replace(command=31000)                          # not a flight-plan command
     assert client.upload_mission(bad) == C.MAV_MISSION_UNSUPPORTED  # the vehicle's code, not a retry loop
     assert [i.command for i in client.download_mission()] == [i.command for i in plan]   # the old plan kept
+
+
+def test_sitl_bench_figures_through_the_same_client():
+    """Two of ``fahex-sitl bench``'s SITL figures, cut short: each a median with its min and max beside it, named
+    as the README's speed table names them (their values are the machine's, never asserted on)."""
+    from fahex_sitl.perf.bench_sitl import bench_command_latency, bench_mission_upload
+
+    up = bench_mission_upload(n_items=20, runs=2)
+    ack = bench_command_latency(n=6, runs=2)
+    assert set(up) == {"sitl_upload_200_items_s", "sitl_upload_200_items_s_min", "sitl_upload_200_items_s_max"}
+    assert set(ack) == {"sitl_command_ack_median_ms", "sitl_command_ack_median_ms_min",
+                        "sitl_command_ack_median_ms_max", "sitl_command_ack_p95_ms"}
+    for fig, name in ((up, "sitl_upload_200_items_s"), (ack, "sitl_command_ack_median_ms")):
+        assert 0.0 < fig[f"{name}_min"] <= fig[name] <= fig[f"{name}_max"]
+    assert ack["sitl_command_ack_p95_ms"] > 0.0

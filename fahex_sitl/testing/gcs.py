@@ -109,20 +109,29 @@ class Gcs:
     def recv(self, types=None, timeout: float = 0.2, *, to_me: bool = True):
         """The next message of ``types`` (a name, a list, or None for any) from the target vehicle, addressed to
         us or to everyone with ``to_me``; None after ``timeout`` seconds."""
+        if isinstance(types, str):
+            types = (types,)
         deadline = time.monotonic() + timeout
         me = self.conn.mav.srcSystem
         while True:
             if self.keepalive_s is not None:
                 self.keepalive()
+            m = self.conn.recv_msg()     # one parsed message, None when nothing is left (it never blocks)
+            if m is not None and self._wanted(m, types, to_me, me):
+                return m
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
-            m = self.conn.recv_match(type=types, blocking=True, timeout=min(left, 0.05))
-            if m is None or m.get_type() == "BAD_DATA" or m.get_srcSystem() != self.conn.target_system:
-                continue
-            if to_me and getattr(m, "target_system", me) not in (me, 0):
-                continue
-            return m
+            if m is None:
+                self.conn.select(min(left, 0.05))
+
+    def _wanted(self, m, types, to_me: bool, me: int) -> bool:
+        kind = m.get_type()
+        if (types is not None and kind not in types) or kind == "BAD_DATA":
+            return False
+        if m.get_srcSystem() != self.conn.target_system:
+            return False
+        return not (to_me and getattr(m, "target_system", me) not in (me, 0))
 
     def wait(self, types, cond: Callable = lambda m: True, timeout: float = 30.0, *, to_me: bool = True):
         """The first message of ``types`` from the vehicle for which ``cond`` holds (TimeoutError otherwise)."""
