@@ -13,7 +13,8 @@
   ``_dask_chunked``: with the engine's chunks; ``_local_pool``: the local pool of one process (its start included),
   minus in-process.
 
-Each figure: median of ``runs`` runs (at least 5), with the min and max beside it (:func:`fahex_sitl.perf.bench.spread`).
+Each figure: median of ``runs`` runs (at least 5), with the min and max beside it
+(:func:`fahex_sitl.perf.bench.spread`).
 """
 
 from __future__ import annotations
