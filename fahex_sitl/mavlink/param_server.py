@@ -148,6 +148,7 @@ class ParamStore:
     def __init__(self, specs: Iterable[ParamSpec] = ()):
         self._specs: list[ParamSpec] = []
         self._values: list[Value] = []
+        self._by_name: dict[str, Value] = {}   # the same values by name: the autopilot reads ~10 per update
         self._revisions: list[int] = []
         self._index: dict[str, int] = {}
         self._revision = 0
@@ -185,6 +186,7 @@ class ParamStore:
         self._index[name] = len(self._specs)
         self._specs.append(spec)
         self._values.append(value)
+        self._by_name[name] = value
         self._revisions.append(0)
 
     # --- lookup -------------------------------------------------------------------------------------------------
@@ -198,7 +200,7 @@ class ParamStore:
         return iter(self.names)
 
     def __getitem__(self, name: str) -> Value:
-        return self.get(name)
+        return self._by_name[name]
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -291,6 +293,7 @@ class ParamStore:
             if veto:
                 return SetResult(False, old, str(veto))
         self._values[i] = v
+        self._by_name[self._specs[i].name] = v
         self._revision += 1
         self._revisions[i] = self._revision
         return SetResult(True, v, "", True)
