@@ -113,10 +113,9 @@ class Engine:
         return self._run_local(fn, chunks)
 
     def _run_local(self, fn: Callable, chunks: list) -> Iterator[tuple[str, object]]:
-        import multiprocessing
+        from ..processes import pool_context
 
-        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-        pool = multiprocessing.get_context(method).Pool(min(self.workers, len(chunks)), initializer=_ignore_sigint)
+        pool = pool_context().Pool(min(self.workers, len(chunks)), initializer=_ignore_sigint)
         try:
             for res in pool.imap_unordered(fn, chunks):
                 yield from res

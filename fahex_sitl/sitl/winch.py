@@ -62,7 +62,7 @@ class Winch:
 
     Parameters
     ----------
-    loop : the :class:`~fahex_sitl.sitl.engine.ClosedLoop` flying the payload (``payload=True``).
+    loop : the :class:`~fahex_sitl.sim.ClosedLoop` flying the payload (``payload=True``).
     clock : the boot clock (WINCH_STATUS ``time_usec``; the HEARTBEAT period is on its wall time).
     """
 
