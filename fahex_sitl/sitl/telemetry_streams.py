@@ -3,16 +3,18 @@ from the simulated vehicle: ``HIGHRES_IMU``, ``SCALED_IMU``, ``RAW_IMU``, ``ODOM
 ``ESTIMATOR_STATUS`` and ``WIND_COV`` (docs/mavlink.md, "Telemetry streams").
 
 They are off until a ground station asks for them (their default rate is 0), then follow the asked interval on the
-link that asked, as every other stream of :class:`~fahex_sitl.sitl.mavlink_vehicle.TelemetryScheduler`.
+link that asked, as every other stream of :class:`~fahex_sitl.mavlink.stream_schedule.TelemetryScheduler`.
 
 The sensors are ideal, read from the model (the autopilot's state estimate is the true state):
 
-- acceleration: the specific force in body FRD, ``Rᵀ (dv/dt − g)``, with ``dv/dt`` the change of the NED velocity
-  between the last two autopilot updates (so it reads −g on z at rest, as an accelerometer does);
+- acceleration: the specific force in body FRD, ``Rᵀ (dv/dt − g)``, with ``dv/dt`` the snapshot's kinematic
+  acceleration (:class:`~fahex_sitl.sitl.telemetry.SnapshotBuilder`: it reads −g on z at rest, as an accelerometer
+  does);
 - rates: the body rates; magnetic field: a fixed Earth field in NED (PX4 SITL's at its default home, in gauss)
   rotated into the body frame; pressure: the ISA atmosphere at the AMSL altitude.
 
-Pure: no socket and no clock of its own; :class:`StreamEncoder` reads the autopilot and the boot clock.
+Pure: each encoder of :data:`STREAM_ENCODERS` is a function of a frozen
+:class:`~fahex_sitl.sitl.telemetry.VehicleSnapshot` only (no autopilot, no loop, no clock).
 """
 
 from __future__ import annotations
@@ -23,9 +25,9 @@ from typing import Any, Callable
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..model import layout as L
+from .telemetry import VehicleSnapshot, i16
 
-__all__ = ["ON_REQUEST_RATES_HZ", "StreamEncoder", "EARTH_FIELD_NED_GAUSS", "isa_pressure_hpa"]
+__all__ = ["ON_REQUEST_RATES_HZ", "STREAM_ENCODERS", "EARTH_FIELD_NED_GAUSS", "isa_pressure_hpa", "imu"]
 
 M = mavlink
 #: Streams served on request only (0 Hz by default), as PX4 SITL's GCS link: a rate is set by SET_MESSAGE_INTERVAL.
@@ -62,112 +64,82 @@ def _rot_nb(q) -> np.ndarray:
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
-def _i16(v: float) -> int:
-    return int(max(-32768, min(32767, round(float(v)))))
+def _rot_t(s: VehicleSnapshot) -> np.ndarray:
+    return _rot_nb(s.q_nb).T
 
 
-class StreamEncoder:
-    """Encoders of the on-request streams for one vehicle.
+def imu(s: VehicleSnapshot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(specific force m/s², body rates rad/s, magnetic field gauss), body FRD."""
+    r_t = _rot_t(s)
+    f = r_t @ (np.array(s.accel_ned) - np.array([0.0, 0.0, _G]))
+    return f, np.array(s.omega_b, dtype=float), r_t @ EARTH_FIELD_NED_GAUSS
 
-    Parameters
-    ----------
-    autopilot : the :class:`~fahex_sitl.sitl.vehicle_logic.Autopilot` (its ``state``, ``loop``, ``frame``, ``home``).
-    clock : the :class:`~fahex_sitl.sitl.clock.BootClock` of the MAVLink timestamps.
-    """
 
-    def __init__(self, autopilot, clock):
-        self.ap = autopilot
-        self.clock = clock
-        self._prev: tuple[float, np.ndarray] | None = None   # (sim t, NED velocity) of an earlier autopilot state
-        self._last: tuple[float, np.ndarray] | None = None
-        self._accel_ned = np.zeros(3)
+def highres_imu(s: VehicleSnapshot) -> Any:
+    f, w, mag = imu(s)
+    alt = s.alt_amsl
+    return M.MAVLink_highres_imu_message(s.time_usec, *map(float, f), *map(float, w), *map(float, mag),
+                                         isa_pressure_hpa(alt), 0.0, alt, _TEMPERATURE_C, _HIGHRES_FIELDS, 0)
 
-    def producers(self) -> dict[int, Callable[[float], Any]]:
-        """Message id → encoder ``f(now)``, for the vehicle's table of producers."""
-        return {M.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu, M.MAVLINK_MSG_ID_SCALED_IMU: self.scaled_imu,
-                M.MAVLINK_MSG_ID_RAW_IMU: self.raw_imu, M.MAVLINK_MSG_ID_ODOMETRY: self.odometry,
-                M.MAVLINK_MSG_ID_ALTITUDE: self.altitude, M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
-                M.MAVLINK_MSG_ID_WIND_COV: self.wind_cov}
 
-    # ---- sensors -------------------------------------------------------------------------------------------------
-    def _acceleration_ned(self) -> np.ndarray:
-        """Kinematic acceleration (NED, m/s²) from the last two distinct autopilot states."""
-        st = self.ap.state
-        if self._last is None or st.t > self._last[0]:
-            self._prev, self._last = self._last, (float(st.t), np.array(st.vel_ned, dtype=float))
-            if self._prev is not None and self._last[0] > self._prev[0]:
-                self._accel_ned = (self._last[1] - self._prev[1]) / (self._last[0] - self._prev[0])
-        return self._accel_ned
+def _milli(s: VehicleSnapshot) -> list[int]:
+    f, w, mag = imu(s)
+    return [i16(a / _G * 1000.0) for a in f] + [i16(x * 1000.0) for x in w] + [i16(b * 1000.0) for b in mag]
 
-    def imu(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(specific force m/s², body rates rad/s, magnetic field gauss), body FRD."""
-        st = self.ap.state
-        r_t = _rot_nb(st.q_nb).T
-        f = r_t @ (self._acceleration_ned() - np.array([0.0, 0.0, _G]))
-        return f, np.asarray(st.omega_b, dtype=float), r_t @ EARTH_FIELD_NED_GAUSS
 
-    def _alt_amsl(self) -> float:
-        return float(self.ap.frame.to_geo(self.ap.state.pos_ned)[2])
+def scaled_imu(s: VehicleSnapshot) -> Any:
+    """SCALED_IMU: mG, mrad/s, mgauss, c°C."""
+    return M.MAVLink_scaled_imu_message(s.time_boot_ms, *_milli(s), int(_TEMPERATURE_C * 100))
 
-    # ---- messages ------------------------------------------------------------------------------------------------
-    def highres_imu(self, now: float) -> Any:
-        f, w, mag = self.imu()
-        alt = self._alt_amsl()
-        return M.MAVLink_highres_imu_message(self.clock.time_usec(now), *map(float, f), *map(float, w),
-                                             *map(float, mag), isa_pressure_hpa(alt), 0.0, alt, _TEMPERATURE_C,
-                                             _HIGHRES_FIELDS, 0)
 
-    def _milli(self) -> list[int]:
-        f, w, mag = self.imu()
-        return ([_i16(a / _G * 1000.0) for a in f] + [_i16(x * 1000.0) for x in w]
-                + [_i16(b * 1000.0) for b in mag])
+def raw_imu(s: VehicleSnapshot) -> Any:
+    """RAW_IMU in the units of SCALED_IMU (a simulated sensor has no ADC counts)."""
+    return M.MAVLink_raw_imu_message(s.time_usec, *_milli(s), 0, int(_TEMPERATURE_C * 100))
 
-    def scaled_imu(self, now: float) -> Any:
-        """SCALED_IMU: mG, mrad/s, mgauss, c°C."""
-        return M.MAVLink_scaled_imu_message(self.clock.time_boot_ms(now), *self._milli(), int(_TEMPERATURE_C * 100))
 
-    def raw_imu(self, now: float) -> Any:
-        """RAW_IMU in the units of SCALED_IMU (a simulated sensor has no ADC counts)."""
-        return M.MAVLink_raw_imu_message(self.clock.time_usec(now), *self._milli(), 0, int(_TEMPERATURE_C * 100))
+def odometry(s: VehicleSnapshot) -> Any:
+    """ODOMETRY as PX4 sends it: pose in local NED, velocity and rates in body FRD."""
+    p = s.pos_ned
+    v_body = _rot_t(s) @ np.array(s.vel_ned, dtype=float)
+    n = s.sensors
+    pv, vv, av = max(n.pos_noise, 0.01) ** 2, max(n.vel_noise, 0.01) ** 2, max(n.att_noise, 0.001) ** 2
+    pose_cov = [0.0] * 21
+    vel_cov = [0.0] * 21
+    for k, i in enumerate((0, 6, 11, 15, 18, 20)):      # diagonal of the upper triangle of a 6 × 6
+        pose_cov[i] = pv if k < 3 else av
+        vel_cov[i] = vv if k < 3 else max(n.rate_noise, 0.001) ** 2
+    return M.MAVLink_odometry_message(s.time_usec, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD, p[0], p[1], p[2],
+                                      list(s.q_nb), *map(float, v_body), *s.omega_b, pose_cov, vel_cov, 0,
+                                      M.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
 
-    def odometry(self, now: float) -> Any:
-        """ODOMETRY as PX4 sends it: pose in local NED, velocity and rates in body FRD."""
-        st = self.ap.state
-        p = st.pos_ned
-        v_body = _rot_nb(st.q_nb).T @ np.asarray(st.vel_ned, dtype=float)
-        s = self.ap.loop.vehicle.sensors
-        pv, vv, av = max(s.pos_noise, 0.01) ** 2, max(s.vel_noise, 0.01) ** 2, max(s.att_noise, 0.001) ** 2
-        pose_cov = [0.0] * 21
-        vel_cov = [0.0] * 21
-        for k, i in enumerate((0, 6, 11, 15, 18, 20)):      # diagonal of the upper triangle of a 6 × 6
-            pose_cov[i] = pv if k < 3 else av
-            vel_cov[i] = vv if k < 3 else max(s.rate_noise, 0.001) ** 2
-        return M.MAVLink_odometry_message(self.clock.time_usec(now), M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
-                                          float(p[0]), float(p[1]), float(p[2]), [float(c) for c in st.q_nb],
-                                          *map(float, v_body), *map(float, st.omega_b), pose_cov, vel_cov, 0,
-                                          M.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
 
-    def altitude(self, now: float) -> Any:
-        """ALTITUDE: AMSL (also the monotonic one), local (−z), above home, terrain (the flat ground at z = 0) and
-        the clearance to it."""
-        z = float(self.ap.state.pos_ned[2])
-        amsl = self._alt_amsl()
-        ground = float(self.ap.frame.origin.alt_m)
-        return M.MAVLink_altitude_message(self.clock.time_usec(now), amsl, amsl, -z, amsl - self.ap.home.alt_m,
-                                          ground, -z)
+def altitude(s: VehicleSnapshot) -> Any:
+    """ALTITUDE: AMSL (also the monotonic one), local (−z), above home, terrain (the flat ground at z = 0) and the
+    clearance to it."""
+    z = s.pos_ned[2]
+    amsl = s.alt_amsl
+    return M.MAVLink_altitude_message(s.time_usec, amsl, amsl, -z, amsl - s.home.alt_m, s.ground_alt_amsl, -z)
 
-    def estimator_status(self, now: float) -> Any:
-        flags = _EST_FLAGS & ~_EST_GPS_FLAGS if self.ap.gps_failed else _EST_FLAGS
-        s = self.ap.loop.vehicle.sensors
-        return M.MAVLink_estimator_status_message(self.clock.time_usec(now), flags, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0,
-                                                  max(s.pos_noise, 0.01), max(s.pos_noise, 0.01))
 
-    def wind_cov(self, now: float) -> Any:
-        """WIND_COV: the model's wind (mean, gusts, turbulence) at the vehicle, NED."""
-        w = self.ap.loop.d[L.D_WIND]
-        var_h = var_v = 0.0
-        turb = float(self.ap.loop.wind.turbulence)
-        if turb > 0.0:
-            var_h = var_v = turb * turb
-        return M.MAVLink_wind_cov_message(self.clock.time_usec(now), float(w[0]), float(w[1]), float(w[2]), var_h,
-                                          var_v, self._alt_amsl(), math.sqrt(var_h), math.sqrt(var_v))
+def estimator_status(s: VehicleSnapshot) -> Any:
+    flags = _EST_FLAGS & ~_EST_GPS_FLAGS if s.gps_failed else _EST_FLAGS
+    pos = max(s.sensors.pos_noise, 0.01)
+    return M.MAVLink_estimator_status_message(s.time_usec, flags, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0, pos, pos)
+
+
+def wind_cov(s: VehicleSnapshot) -> Any:
+    """WIND_COV: the model's wind (mean, gusts, turbulence) at the vehicle, NED."""
+    w = s.wind_ned
+    var_h = var_v = 0.0
+    if s.turbulence > 0.0:
+        var_h = var_v = s.turbulence * s.turbulence
+    return M.MAVLink_wind_cov_message(s.time_usec, w[0], w[1], w[2], var_h, var_v, s.alt_amsl, math.sqrt(var_h),
+                                      math.sqrt(var_v))
+
+
+#: message id → pure encoder of the snapshot, for the on-request streams
+STREAM_ENCODERS: dict[int, Callable[[VehicleSnapshot], Any]] = {
+    M.MAVLINK_MSG_ID_HIGHRES_IMU: highres_imu, M.MAVLINK_MSG_ID_SCALED_IMU: scaled_imu,
+    M.MAVLINK_MSG_ID_RAW_IMU: raw_imu, M.MAVLINK_MSG_ID_ODOMETRY: odometry, M.MAVLINK_MSG_ID_ALTITUDE: altitude,
+    M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: estimator_status, M.MAVLINK_MSG_ID_WIND_COV: wind_cov,
+}

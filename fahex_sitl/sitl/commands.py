@@ -1,0 +1,188 @@
+"""The vehicle's commands: ``MAV_CMD_*`` → autopilot calls and telemetry requests (docs/mavlink.md, "Commands").
+
+:func:`command_table` gives the handlers :class:`~fahex_sitl.mavlink.command_server.CommandServer` dispatches to
+for a :class:`~fahex_sitl.sitl.mavlink_vehicle.MavlinkVehicle`. Each handler reads the normalised command's
+parameters (NaN or out of range: the documented default or a refusal), calls the autopilot (or the link's telemetry
+schedule) and returns ``(Verdict, extra messages)``. Implemented: COMPONENT_ARM_DISARM (force 21196, QGC 2989),
+NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE (PX4 layout: p2 main, p3 sub),
+DO_REPOSITION, DO_CHANGE_SPEED, DO_SET_HOME, DO_SET_MISSION_CURRENT, INJECT_FAILURE
+(:mod:`~fahex_sitl.sitl.failure_policy`), SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL, REQUEST_MESSAGE,
+REQUEST_AUTOPILOT_CAPABILITIES and GET_HOME_POSITION.
+
+NAV_TAKEOFF param7 (docs/mavlink.md): NaN → MIS_TAKEOFF_ALT; COMMAND_INT with a relative frame → relative; a value
+above home's AMSL altitude → AMSL (PX4/QGC); otherwise relative (MAVProxy ``takeoff 10``), with a STATUSTEXT saying
+so.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from ..mavlink.command_server import Command, Handler, Out, finite
+from ..mavlink.mission_server import statustext_msg
+from .vehicle_logic import FORCE_ARM_MAGIC, FORCE_ARM_QGC, Verdict, mode_from_px4
+
+__all__ = ["command_table"]
+
+C = mavlink
+
+
+def command_table(mv) -> dict[int, Handler]:
+    """``MAV_CMD → handler`` for the vehicle ``mv`` (a :class:`~fahex_sitl.sitl.mavlink_vehicle.MavlinkVehicle`:
+    its ``ap``, ``params``, ``links``, ``failures`` and telemetry producers)."""
+    table = {
+        C.MAV_CMD_COMPONENT_ARM_DISARM: _arm,
+        C.MAV_CMD_NAV_TAKEOFF: _takeoff,
+        C.MAV_CMD_NAV_LAND: _land,
+        C.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda mv, c, now, ln: (mv.ap.rtl(), []),
+        C.MAV_CMD_MISSION_START: _mission_start,
+        C.MAV_CMD_DO_SET_MODE: _set_mode,
+        C.MAV_CMD_DO_REPOSITION: _reposition,
+        C.MAV_CMD_DO_CHANGE_SPEED: _change_speed,
+        C.MAV_CMD_DO_SET_HOME: _set_home,
+        C.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
+        C.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,
+        C.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,
+        C.MAV_CMD_REQUEST_MESSAGE: _request_message,
+        C.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda mv, c, now, ln: (Verdict(C.MAV_RESULT_ACCEPTED),
+                                                                          [Out(ln, mv.autopilot_version(now))]),
+        C.MAV_CMD_GET_HOME_POSITION: lambda mv, c, now, ln: (Verdict(C.MAV_RESULT_ACCEPTED),
+                                                             [Out(ln, mv.produce(C.MAVLINK_MSG_ID_HOME_POSITION,
+                                                                                 now))]),
+    }
+    handlers: dict[int, Handler] = {cmd: partial(f, mv) for cmd, f in table.items()}
+    handlers[C.MAV_CMD_INJECT_FAILURE] = mv.failures.inject
+    return handlers
+
+
+# ---- flight ------------------------------------------------------------------------------------------------------
+def _arm(mv, c: Command, now: float, link: int):
+    p1, p2 = c.p[0], c.p[1]
+    if p1 == 1.0:
+        return mv.ap.arm(force=p2 in (FORCE_ARM_MAGIC, FORCE_ARM_QGC)), []
+    if p1 == 0.0:
+        return mv.ap.disarm(force=p2 == FORCE_ARM_MAGIC), []
+    return Verdict(C.MAV_RESULT_DENIED, f"Arm/disarm: param1 {p1} must be 0 or 1"), []
+
+
+def takeoff_altitude(c: Command, home_alt_m: float, default_m: float) -> tuple[float, str]:
+    """Relative takeoff altitude from param7 (module docstring) and a note when it was guessed."""
+    alt = float(c.p[6])
+    if math.isnan(alt):
+        return default_m, ""
+    if not math.isfinite(alt):
+        return alt, ""   # refused by the autopilot
+    if c.relative_alt:
+        return alt, ""
+    if alt > home_alt_m:
+        return alt - home_alt_m, ""
+    return alt, f"Takeoff: {alt:.1f} m taken as height above home"
+
+
+def _yaw(c: Command) -> float | None:
+    """param4 as a yaw (deg → rad), None when not given."""
+    return math.radians(c.p[3]) if finite(c.p[3]) else None
+
+
+def _takeoff(mv, c: Command, now: float, link: int):
+    rel, note = takeoff_altitude(c, mv.ap.home.alt_m, float(mv.params["MIS_TAKEOFF_ALT"]))
+    v = mv.ap.takeoff(rel, _yaw(c))
+    extra = [Out(None, statustext_msg(note, C.MAV_SEVERITY_NOTICE))] if note and v.ok else []
+    return v, extra
+
+
+def _land(mv, c: Command, now: float, link: int):
+    return mv.ap.land(float(c.p[4]), float(c.p[5]), _yaw(c)), []
+
+
+def _mission_start(mv, c: Command, now: float, link: int):
+    first = int(c.p[0]) if finite(c.p[0]) and c.p[0] >= 0 else 0
+    last = int(c.p[1]) if finite(c.p[1]) and c.p[1] >= 0 else 0
+    return mv.ap.start_mission(first, last), []
+
+
+def _set_mode(mv, c: Command, now: float, link: int):
+    base = int(c.p[0]) if finite(c.p[0]) else 0
+    if not base & C.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        return Verdict(C.MAV_RESULT_UNSUPPORTED, "Set mode: only PX4 custom modes are supported"), []
+    if not (finite(c.p[1]) and finite(c.p[2])):
+        return Verdict(C.MAV_RESULT_UNSUPPORTED, "Set mode: bad mode numbers"), []
+    mode = mode_from_px4(int(c.p[1]), int(c.p[2]))
+    if mode is None:
+        return Verdict(C.MAV_RESULT_UNSUPPORTED, f"Set mode: PX4 mode {int(c.p[1])}.{int(c.p[2])} "
+                                                  "not supported"), []
+    return mv.ap.set_mode(mode), []
+
+
+def _alt_z(ap, c: Command, alt: float) -> float | None:
+    """NED z of an altitude parameter (AMSL unless a relative COMMAND_INT frame), None for NaN."""
+    if not finite(alt):
+        return None
+    if c.relative_alt:
+        return float(ap.home_ned[2] - alt)
+    return float(-(alt - ap.frame.origin.alt_m))
+
+
+def _reposition(mv, c: Command, now: float, link: int):
+    lat, lon = float(c.p[4]), float(c.p[5])
+    if not (finite(lat) and finite(lon)) or (lat == 0.0 and lon == 0.0):
+        lat = lon = math.nan
+    elif not (-90.0 < lat < 90.0 and -180.0 <= lon <= 180.0):
+        return Verdict(C.MAV_RESULT_DENIED, "Reposition: position out of range"), []
+    speed = float(c.p[0]) if finite(c.p[0]) else -1.0
+    return mv.ap.reposition(lat, lon, _alt_z(mv.ap, c, float(c.p[6])), _yaw(c), speed), []
+
+
+def _change_speed(mv, c: Command, now: float, link: int):
+    kind = int(c.p[0]) if finite(c.p[0]) else 1
+    return mv.ap.change_speed(kind, float(c.p[1])), []
+
+
+def _set_home(mv, c: Command, now: float, link: int):
+    if c.p[0] == 1.0:
+        return mv.ap.set_home_here(), []
+    lat, lon, alt = float(c.p[4]), float(c.p[5]), float(c.p[6])
+    if not (finite(lat) and finite(lon) and finite(alt)):
+        return Verdict(C.MAV_RESULT_DENIED, "Set home: position missing"), []
+    if c.relative_alt:
+        alt += mv.ap.home.alt_m
+    return mv.ap.set_home(lat, lon, alt), []
+
+
+def _set_mission_current(mv, c: Command, now: float, link: int):
+    seq = int(c.p[0]) if finite(c.p[0]) else -2
+    reset = c.p[1] == 1.0
+    if seq == -1 and not reset:
+        return Verdict(C.MAV_RESULT_ACCEPTED), [Out(None, mv.mission_server.mission_current())]
+    v = mv.ap.set_current(seq, reset)
+    if not v.ok:
+        return v, []
+    return v, [Out(None, m) for m in mv.sync_mission_current(mv.ap.current_seq)]
+
+
+# ---- telemetry requests --------------------------------------------------------------------------------------------
+def _set_message_interval(mv, c: Command, now: float, link: int):
+    if not (finite(c.p[0]) and finite(c.p[1])):
+        return Verdict(C.MAV_RESULT_DENIED), []
+    ok = mv.links[link].schedule.set_interval(int(c.p[0]), float(c.p[1]), now)
+    return Verdict(C.MAV_RESULT_ACCEPTED if ok else C.MAV_RESULT_UNSUPPORTED), []
+
+
+def _get_message_interval(mv, c: Command, now: float, link: int):
+    if not finite(c.p[0]):
+        return Verdict(C.MAV_RESULT_DENIED), []
+    mid = int(c.p[0])
+    iv = mv.links[link].schedule.interval_us(mid)
+    return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, C.MAVLink_message_interval_message(mid & 0xFFFF, iv))]
+
+
+def _request_message(mv, c: Command, now: float, link: int):
+    if not finite(c.p[0]):
+        return Verdict(C.MAV_RESULT_DENIED), []
+    msg = mv.produce(int(c.p[0]), now)
+    if msg is None:
+        return Verdict(C.MAV_RESULT_UNSUPPORTED), []
+    return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, msg)]
