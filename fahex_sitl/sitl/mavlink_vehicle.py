@@ -215,18 +215,7 @@ class MavlinkVehicle:
             out.append(Out(self._route(m), m))
         out += self._sync_mission(now)
         out += [Out(None, m) for m in flight_mode_link.extra_telemetry(self, now)]
-        snap: VehicleSnapshot | None = None
-        for i, ln in enumerate(self.links):
-            for m in ln.params.tick(now):
-                out.append(Out(i, m))
-            due = ln.schedule.due(now)
-            if due and snap is None:
-                snap = self.snapshot(now)
-            for mid in due:
-                try:
-                    out.append(Out(i, self.produce(mid, now, snap)))
-                except (ValueError, OverflowError):   # a non-finite state (diverged): skip, never crash
-                    self.counters["telemetry_errors"] += 1
+        out += self._telemetry(now)
         if self.file_services is not None:
             out += [Out(ln, m) for ln, m in self.file_services.tick(now)]
         return out
@@ -249,6 +238,31 @@ class MavlinkVehicle:
         return link
 
     # ---- telemetry -----------------------------------------------------------------------------------------------
+    def _telemetry(self, now: float) -> list[Out]:
+        """Each link's parameter stream and the messages due on its schedule: one snapshot for the step (only if a
+        message is due), each message encoded once and sent on every link it is due on."""
+        out: list[Out] = []
+        snap: VehicleSnapshot | None = None
+        made: dict[int, Any] = {}
+        for i, ln in enumerate(self.links):
+            for m in ln.params.tick(now):
+                out.append(Out(i, m))
+            for mid in ln.schedule.due(now):
+                msg = made.get(mid)
+                if msg is None:
+                    if snap is None:
+                        snap = self.snapshot(now)
+                    try:
+                        msg = self.produce(mid, now, snap)
+                    except (ValueError, OverflowError):   # a non-finite state (diverged): skip, never crash
+                        self.counters["telemetry_errors"] += 1
+                        continue
+                    if msg is None:                       # a rate given for a message the vehicle cannot make
+                        continue
+                    made[mid] = msg
+                out.append(Out(i, msg))
+        return out
+
     def snapshot(self, now: float) -> VehicleSnapshot:
         """The frozen state of the vehicle telemetry is encoded from, at wall time ``now``."""
         return self._snapshots.build(now, int(self.counters["rx_bad"]))

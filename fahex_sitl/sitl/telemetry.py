@@ -28,7 +28,7 @@ from ..model.vehicle import SensorConfig
 from .geo import GeoPoint
 from .vehicle_logic import FlightMode, base_mode_flags, px4_custom_mode
 
-__all__ = ["VehicleSnapshot", "BatteryReading", "SnapshotBuilder", "ENCODERS", "DEFAULT_RATES_HZ",
+__all__ = ["VehicleSnapshot", "BatteryReading", "Airframe", "SnapshotBuilder", "ENCODERS", "DEFAULT_RATES_HZ",
            "DATA_STREAM_GROUPS", "heartbeat", "home_position", "extended_sys_state", "pwm"]
 
 C = M = mavlink
@@ -44,6 +44,16 @@ class BatteryReading:
     remaining: float
     consumed_mah: float
     energy_j: float
+
+
+@dataclass(frozen=True, slots=True)
+class Airframe:
+    """What telemetry needs of the vehicle's configuration (fixed for a loop's lifetime)."""
+
+    f_max: float                      # N, largest rotor thrust
+    omega_max: float                  # rad/s, largest rotor speed
+    sensors: SensorConfig             # noise levels of the state estimate
+    ground_alt_amsl: float            # the flat ground at z = 0 (the local frame's origin)
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,7 +74,6 @@ class VehicleSnapshot:
     lat_deg: float                    # of pos_ned
     lon_deg: float
     alt_amsl: float
-    ground_alt_amsl: float            # the flat ground at z = 0 (the local frame's origin)
     home: GeoPoint
     home_ned: Vec3
     ref_pos_ned: Vec3                 # the reference the cascade follows
@@ -82,9 +91,7 @@ class VehicleSnapshot:
     battery: BatteryReading
     rotor_speed: tuple[float, ...]    # rad/s
     rotor_thrust: tuple[float, ...]   # N, commanded
-    f_max: float                      # N, largest rotor thrust
-    omega_max: float                  # rad/s, largest rotor speed
-    sensors: SensorConfig             # noise levels of the state estimate
+    airframe: Airframe
     wind_ned: Vec3                    # m/s, at the vehicle
     turbulence: float                 # m/s, σ
     rx_errors: int                    # packets received that did not parse
@@ -105,6 +112,8 @@ class SnapshotBuilder:
         self.clock = clock
         self._last: tuple[float, Vec3] | None = None    # (sim t, NED velocity) of the newest state seen
         self._accel: Vec3 = (0.0, 0.0, 0.0)
+        v = autopilot.loop.vehicle
+        self.airframe = Airframe(v.f_max, v.rotors.omega_max, v.sensors, float(autopilot.frame.origin.alt_m))
 
     def _acceleration(self, t: float, vel: Vec3) -> Vec3:
         last = self._last
@@ -125,19 +134,17 @@ class SnapshotBuilder:
         faults = loop.faults
         groups = loop.SENSOR_GROUPS
         b = ap.battery
-        vehicle = loop.vehicle
         return VehicleSnapshot(
             clock.time_boot_ms(now), clock.time_usec(now), clock.unix_usec(), pos, vel,
             self._acceleration(float(st.t), vel), tuple(st.q_nb), st.roll, st.pitch, st.yaw,
-            tuple(st.omega_b.tolist()), *ap.frame.to_geo(pos), float(ap.frame.origin.alt_m), ap.home,
+            tuple(st.omega_b.tolist()), *ap.frame.to_geo(pos), ap.home,
             tuple(ap.home_ned.tolist()), ref, float(out[CL.O_REF_YAW]), ap.frame.to_geo(ref), ap.armed, ap.mode,
             ap.failsafe, ap.landed_state, ap.prearm_ok, ap.gps_failed, ap.fence_breach is None,
             not bool(np.any(loop.health < 1.0)),
             frozenset(g for i, g in enumerate(groups) if faults[i] != 0.0),
             BatteryReading(b.voltage, b.current_a, b.remaining, b.consumed_mah, b.energy_j),
-            tuple(st.rotor_speed.tolist()), tuple(st.rotor_thrust.tolist()), vehicle.f_max,
-            vehicle.rotors.omega_max, vehicle.sensors, tuple(loop.d[L.D_WIND].tolist()),
-            float(loop.wind.turbulence), rx_errors)
+            tuple(st.rotor_speed.tolist()), tuple(st.rotor_thrust.tolist()), self.airframe,
+            tuple(loop.d[L.D_WIND].tolist()), float(loop.wind.turbulence), rx_errors)
 
 
 # ---- encoders ----------------------------------------------------------------------------------------------------
@@ -251,7 +258,8 @@ def gps_raw_int(s: VehicleSnapshot) -> Any:
 def vfr_hud(s: VehicleSnapshot) -> Any:
     v = s.vel_ned
     gs = math.hypot(v[0], v[1])
-    thr = int(round(100.0 * float(np.mean(s.rotor_thrust)) / s.f_max)) if s.armed and s.f_max > 0 else 0
+    f_max = s.airframe.f_max
+    thr = int(round(100.0 * float(np.mean(s.rotor_thrust)) / f_max)) if s.armed and f_max > 0 else 0
     return M.MAVLink_vfr_hud_message(gs, gs, cdeg(s.yaw) // 100, max(0, min(thr, 100)), s.alt_amsl, -v[2])
 
 
@@ -268,7 +276,8 @@ def pwm(s: VehicleSnapshot) -> list[int]:
     """The six rotor outputs as PWM (µs): 900 disarmed, 1000…2000 with the rotor speed."""
     if not s.armed:
         return [_PWM_DISARMED] * 6
-    return [int(_PWM_MIN + _PWM_SPAN * min(max(w / s.omega_max, 0.0), 1.0)) for w in s.rotor_speed]
+    wmax = s.airframe.omega_max
+    return [int(_PWM_MIN + _PWM_SPAN * min(max(w / wmax, 0.0), 1.0)) for w in s.rotor_speed]
 
 
 def servo_output_raw(s: VehicleSnapshot) -> Any:

@@ -25,6 +25,7 @@ from typing import Any, Callable
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from ..model.rotation import quat_to_dcm
 from .telemetry import VehicleSnapshot, i16
 
 __all__ = ["ON_REQUEST_RATES_HZ", "STREAM_ENCODERS", "EARTH_FIELD_NED_GAUSS", "isa_pressure_hpa", "imu"]
@@ -56,16 +57,9 @@ def isa_pressure_hpa(alt_amsl_m: float) -> float:
     return 1013.25 * (1.0 - 2.25577e-5 * alt_amsl_m) ** 5.25588
 
 
-def _rot_nb(q) -> np.ndarray:
-    """Rotation matrix body FRD → NED of the unit quaternion (w, x, y, z)."""
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
 def _rot_t(s: VehicleSnapshot) -> np.ndarray:
-    return _rot_nb(s.q_nb).T
+    """Rotation NED → body FRD of the snapshot's attitude."""
+    return quat_to_dcm(s.q_nb).T
 
 
 def imu(s: VehicleSnapshot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -101,7 +95,7 @@ def odometry(s: VehicleSnapshot) -> Any:
     """ODOMETRY as PX4 sends it: pose in local NED, velocity and rates in body FRD."""
     p = s.pos_ned
     v_body = _rot_t(s) @ np.array(s.vel_ned, dtype=float)
-    n = s.sensors
+    n = s.airframe.sensors
     pv, vv, av = max(n.pos_noise, 0.01) ** 2, max(n.vel_noise, 0.01) ** 2, max(n.att_noise, 0.001) ** 2
     pose_cov = [0.0] * 21
     vel_cov = [0.0] * 21
@@ -118,12 +112,13 @@ def altitude(s: VehicleSnapshot) -> Any:
     clearance to it."""
     z = s.pos_ned[2]
     amsl = s.alt_amsl
-    return M.MAVLink_altitude_message(s.time_usec, amsl, amsl, -z, amsl - s.home.alt_m, s.ground_alt_amsl, -z)
+    return M.MAVLink_altitude_message(s.time_usec, amsl, amsl, -z, amsl - s.home.alt_m, s.airframe.ground_alt_amsl,
+                                      -z)
 
 
 def estimator_status(s: VehicleSnapshot) -> Any:
     flags = _EST_FLAGS & ~_EST_GPS_FLAGS if s.gps_failed else _EST_FLAGS
-    pos = max(s.sensors.pos_noise, 0.01)
+    pos = max(s.airframe.sensors.pos_noise, 0.01)
     return M.MAVLink_estimator_status_message(s.time_usec, flags, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0, pos, pos)
 
 
