@@ -16,7 +16,7 @@ autopilot states the builder saw (so it reads −g on z at rest, as an accelerom
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Callable
 
 import numpy as np
@@ -33,6 +33,7 @@ __all__ = ["VehicleSnapshot", "BatteryReading", "Airframe", "SnapshotBuilder", "
 
 C = M = mavlink
 Vec3 = tuple[float, float, float]
+_NONE: frozenset[str] = frozenset()
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +98,27 @@ class VehicleSnapshot:
     rx_errors: int                    # packets received that did not parse
 
 
+def _maker(cls) -> Callable[..., Any]:
+    """A constructor of the frozen, slotted dataclass ``cls`` from its field values in order, that writes the slots
+    directly: a frozen dataclass's ``__init__`` goes through ``object.__setattr__`` once per field, several times
+    slower, and a snapshot is built at every telemetry step. The instance is as frozen as one ``cls(...)`` makes."""
+    setters = tuple(getattr(cls, f.name).__set__ for f in fields(cls))
+    new = object.__new__
+
+    def make(*values):
+        if len(values) != len(setters):
+            raise TypeError(f"{cls.__name__}: {len(setters)} fields, {len(values)} values")
+        obj = new(cls)
+        for set_, v in zip(setters, values):
+            set_(obj, v)
+        return obj
+    return make
+
+
+_battery_reading = _maker(BatteryReading)
+_vehicle_snapshot = _maker(VehicleSnapshot)
+
+
 class SnapshotBuilder:
     """Builds :class:`VehicleSnapshot` from an autopilot and a boot clock; remembers the last two distinct states for
     the acceleration (its only state).
@@ -131,18 +153,17 @@ class SnapshotBuilder:
         pos, vel = tuple(st.pos_ned.tolist()), tuple(st.vel_ned.tolist())
         out = loop.out
         ref = tuple(out[CL.O_REF_POS:CL.O_REF_POS + 3].tolist())
-        faults = loop.faults
-        groups = loop.SENSOR_GROUPS
+        faults = loop.faults.tolist()
+        failed = frozenset(g for g, f in zip(loop.SENSOR_GROUPS, faults) if f != 0.0) if any(faults) else _NONE
         b = ap.battery
-        return VehicleSnapshot(
+        return _vehicle_snapshot(
             clock.time_boot_ms(now), clock.time_usec(now), clock.unix_usec(), pos, vel,
             self._acceleration(float(st.t), vel), tuple(st.q_nb), st.roll, st.pitch, st.yaw,
             tuple(st.omega_b.tolist()), *ap.frame.to_geo(pos), ap.home,
             tuple(ap.home_ned.tolist()), ref, float(out[CL.O_REF_YAW]), ap.frame.to_geo(ref), ap.armed, ap.mode,
             ap.failsafe, ap.landed_state, ap.prearm_ok, ap.gps_failed, ap.fence_breach is None,
-            not bool(np.any(loop.health < 1.0)),
-            frozenset(g for i, g in enumerate(groups) if faults[i] != 0.0),
-            BatteryReading(b.voltage, b.current_a, b.remaining, b.consumed_mah, b.energy_j),
+            min(loop.health.tolist()) >= 1.0, failed,
+            _battery_reading(b.voltage, b.current_a, b.remaining, b.consumed_mah, b.energy_j),
             tuple(st.rotor_speed.tolist()), tuple(st.rotor_thrust.tolist()), self.airframe,
             tuple(loop.d[L.D_WIND].tolist()), float(loop.wind.turbulence), rx_errors)
 
