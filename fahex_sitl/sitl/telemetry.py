@@ -120,8 +120,8 @@ _vehicle_snapshot = _maker(VehicleSnapshot)
 
 
 class SnapshotBuilder:
-    """Builds :class:`VehicleSnapshot` from an autopilot and a boot clock; remembers the last two distinct states for
-    the acceleration (its only state).
+    """Builds :class:`VehicleSnapshot` from an autopilot and a boot clock. Its only state is for the acceleration:
+    the newest distinct autopilot state it saw (time, velocity) and the acceleration from the one before.
 
     Parameters
     ----------
