@@ -202,10 +202,11 @@ class MavlinkVehicle:
     def tick(self, now: float, events: list[Event] = ()) -> list[Out]:
         """Periodic work: the autopilot's ``events``, mission/parameter timers, MISSION_CURRENT on change and the
         telemetry that is due."""
-        out = self._convert(list(events) + self.ap.drain_events(), now)
+        events = list(events) + self.ap.drain_events()
+        out = self._convert(events, now) if events else []
         if self.winch is not None:      # its sequences run on, whatever the link does
             out += [Out(None, m) for m in self.winch.tick(now)]
-        if self.signal_lost:  # nothing goes out (the timers still run, so retries resume on restore)
+        if self.failures.signal_lost:  # nothing goes out (the timers still run, so retries resume on restore)
             self.counters["tx_dropped_signal_lost"] += len(out)
             if self.on_dropped is not None:
                 self.on_dropped(out)
@@ -247,11 +248,14 @@ class MavlinkVehicle:
         for i, ln in enumerate(self.links):
             for m in ln.params.tick(now):
                 out.append(Out(i, m))
-            for mid in ln.schedule.due(now):
+            due = ln.schedule.due(now)
+            if not due:
+                continue
+            if snap is None:
+                snap = self.snapshot(now)
+            for mid in due:
                 msg = made.get(mid)
                 if msg is None:
-                    if snap is None:
-                        snap = self.snapshot(now)
                     try:
                         msg = self.produce(mid, now, snap)
                     except (ValueError, OverflowError):   # a non-finite state (diverged): skip, never crash
@@ -321,10 +325,12 @@ class MavlinkVehicle:
         return msgs
 
     def _sync_mission(self, now: float) -> list[Out]:
+        """The autopilot's mission state and mode into the mission server; a MISSION_CURRENT when anything it
+        carries changed."""
         ms = self.mission_server
-        ms.mission_state = self.ap.mission_state
-        ms.mission_mode = self._mission_mode()
-        key = (ms.current_seq, len(ms.mission), ms.mission_state, ms.mission_mode)
+        ms.mission_state = state = self.ap.mission_state
+        ms.mission_mode = mode = self._mission_mode()
+        key = (ms.current_seq, len(ms.mission), state, mode)
         if key != self._mc_key:
             self._mc_key = key
             return [Out(None, ms.mission_current())]
