@@ -36,6 +36,8 @@ def test_snapshot_is_frozen_and_encoders_are_pure(bench):
     with pytest.raises(dataclasses.FrozenInstanceError):
         snap.armed = False
     assert not hasattr(snap, "__dict__")            # slots: no attribute can be added either
+    same = VehicleSnapshot(*(getattr(snap, f.name) for f in dataclasses.fields(snap)))
+    assert same == snap and same is not snap        # the builder's fast constructor makes a regular instance
     assert snap.armed and snap.vel_ned[2] < -0.1    # climbing, NED: z velocity negative
     before = _packed(bench, snap)
     bench.fly(0.5)

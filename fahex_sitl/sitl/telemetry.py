@@ -101,18 +101,15 @@ class VehicleSnapshot:
 def _maker(cls) -> Callable[..., Any]:
     """A constructor of the frozen, slotted dataclass ``cls`` from its field values in order, that writes the slots
     directly: a frozen dataclass's ``__init__`` goes through ``object.__setattr__`` once per field, several times
-    slower, and a snapshot is built at every telemetry step. The instance is as frozen as one ``cls(...)`` makes."""
-    setters = tuple(getattr(cls, f.name).__set__ for f in fields(cls))
-    new = object.__new__
-
-    def make(*values):
-        if len(values) != len(setters):
-            raise TypeError(f"{cls.__name__}: {len(setters)} fields, {len(values)} values")
-        obj = new(cls)
-        for set_, v in zip(setters, values):
-            set_(obj, v)
-        return obj
-    return make
+    slower, and a snapshot is built at every telemetry step. The instance is as frozen as one ``cls(...)`` makes.
+    Generated as ``dataclasses`` generates ``__init__``: one statement per field, no loop."""
+    names = [f.name for f in fields(cls)]
+    env: dict[str, Any] = {f"_set_{n}": getattr(cls, n).__set__ for n in names}
+    env.update(_new=object.__new__, _cls=cls)
+    lines = [f"def make({', '.join(names)}):", "    o = _new(_cls)"]
+    lines += [f"    _set_{n}(o, {n})" for n in names] + ["    return o"]
+    exec("\n".join(lines), env)   # the source is built above from the class's own field names
+    return env["make"]
 
 
 _battery_reading = _maker(BatteryReading)
