@@ -23,7 +23,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from ..mavlink.command_server import Command, Handler, Out, finite
 from ..mavlink.mission_server import statustext_msg
-from .vehicle_logic import FORCE_ARM_MAGIC, FORCE_ARM_QGC, Verdict, mode_from_px4
+from .autopilot import FORCE_ARM_MAGIC, FORCE_ARM_QGC, Verdict, mode_from_px4
 
 __all__ = ["command_table"]
 
@@ -160,7 +160,7 @@ def _set_mission_current(mv, c: Command, now: float, link: int):
     v = mv.ap.set_current(seq, reset)
     if not v.ok:
         return v, []
-    return v, [Out(None, m) for m in mv.sync_mission_current(mv.ap.current_seq)]
+    return v, [Out(None, mv.mission_server.mission_current())]
 
 
 # ---- telemetry requests --------------------------------------------------------------------------------------------

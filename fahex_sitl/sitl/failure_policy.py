@@ -20,7 +20,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from ..mavlink.command_server import Command
-from .vehicle_logic import Verdict
+from .autopilot import Verdict
 
 __all__ = ["FailurePolicy", "SENSOR_FAILURE_GROUPS"]
 

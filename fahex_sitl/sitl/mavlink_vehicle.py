@@ -1,7 +1,7 @@
 """The vehicle's MAVLink side as a state machine: messages and the current wall time in, messages to send out.
 
 :class:`MavlinkVehicle` owns no socket (:mod:`fahex_sitl.sitl.daemon` owns them). It presents an
-:class:`~fahex_sitl.sitl.vehicle_logic.Autopilot` as a PX4 hexarotor (docs/mavlink.md, docs/vehicle.md §5): sysid N,
+:class:`~fahex_sitl.sitl.autopilot.Autopilot` as a PX4 hexarotor (docs/mavlink.md, docs/vehicle.md §5): sysid N,
 compid 1, ``MAV_AUTOPILOT_PX4``, ``MAV_TYPE_HEXAROTOR``, PX4 custom modes, PX4 mission semantics, bytewise parameters.
 It routes; the rooms it routes to are:
 
@@ -58,7 +58,7 @@ from .file_services import MESSAGES as FILE_MESSAGES
 from .telemetry import DATA_STREAM_GROUPS, DEFAULT_RATES_HZ, ENCODERS, SnapshotBuilder, VehicleSnapshot
 from .telemetry_streams import ON_REQUEST_RATES_HZ, STREAM_ENCODERS
 from .winch import STATUS_RATE_HZ as WINCH_STATUS_HZ, WINCH_COMPID, Winch
-from .vehicle_logic import (
+from .autopilot import (
     ArmedChanged, Autopilot, CurrentItem, Event, FlightMode, HomeChanged, ItemReached, LandedChanged, ModeChanged,
     StatusText,
 )
@@ -119,6 +119,7 @@ class MavlinkVehicle:
         self.uid = int(uid) if uid else (0x4641484558000000 | self.sysid)   # "FAHEX" + sysid
         self.mission_server = MissionServer(self.sysid, self.compid, on_change=self._on_plan,
                                             on_current=self._on_current)
+        autopilot.attach_mission_server(self.mission_server)   # the executor reads its plan, owns current_seq
         self.links: list[_Link] = []
         for _ in range(n_links):
             self.add_link()
@@ -127,7 +128,6 @@ class MavlinkVehicle:
         self.on_dropped: Callable[[list], None] | None = None   # sees what the lost signal drops (a console)
         self.file_services = None   # FileServices (flight logs, MAVFTP), set by the daemon
         self._peer_link: dict[tuple[int, int], int] = {}
-        self._syncing = False
         self._mc_key: tuple | None = None
         self._snapshots = SnapshotBuilder(autopilot, clock)
         self._sources: dict[int, Callable[[float], Any]] = {   # messages not made from the vehicle snapshot
@@ -299,10 +299,10 @@ class MavlinkVehicle:
             elif isinstance(ev, ItemReached):
                 out.append(Out(None, M.MAVLink_mission_item_reached_message(ev.seq)))
             elif isinstance(ev, CurrentItem):
-                msgs = self.sync_mission_current(ev.seq)
+                if ev.seq < len(self.mission_server.mission):
+                    out.append(Out(None, self.mission_server.mission_current(ev.seq)))
                 self.mission_server.mission_state = self.ap.mission_state
                 self.mission_server.mission_mode = self._mission_mode()
-                out += [Out(None, m) for m in msgs if m.get_type() == "MISSION_CURRENT"]
             elif isinstance(ev, (ModeChanged, ArmedChanged)):
                 hb = True
             elif isinstance(ev, HomeChanged):
@@ -314,16 +314,6 @@ class MavlinkVehicle:
         return out
 
     # ---- mission bookkeeping -------------------------------------------------------------------------------------
-    def sync_mission_current(self, seq: int) -> list[Any]:
-        """Tell the mission server the autopilot's current item (without calling the autopilot back); returns what
-        the server sends for it."""
-        self._syncing = True
-        try:
-            _, msgs = self.mission_server.set_current(seq)
-        finally:
-            self._syncing = False
-        return msgs
-
     def _sync_mission(self, now: float) -> list[Out]:
         """The autopilot's mission state and mode into the mission server; a MISSION_CURRENT when anything it
         carries changed."""
@@ -347,8 +337,7 @@ class MavlinkVehicle:
             self.ap.set_fence(plan)
 
     def _on_current(self, seq: int) -> None:
-        if not self._syncing:
-            self.ap.set_current(seq)
+        self.ap.set_current(seq)
 
     # ---- routed messages -----------------------------------------------------------------------------------------
     def for_us(self, msg: Any) -> bool:

@@ -32,7 +32,7 @@ from ..mavlink.command_server import Out
 from ..mavlink.mission_server import statustext_msg
 from .attitude_offboard import thrust_body_of
 from .telemetry import DATA_STREAM_GROUPS
-from .vehicle_logic import mode_from_custom_mode
+from ..mavlink.px4_modes import mode_from_custom_mode
 
 __all__ = ["table"]
 

@@ -26,7 +26,7 @@ from ..control import layout as CL
 from ..model import layout as L
 from ..model.vehicle import SensorConfig
 from .geo import GeoPoint
-from .vehicle_logic import FlightMode, base_mode_flags, px4_custom_mode
+from ..mavlink.px4_modes import FlightMode, base_mode_flags, px4_custom_mode
 
 __all__ = ["VehicleSnapshot", "BatteryReading", "Airframe", "SnapshotBuilder", "ENCODERS", "DEFAULT_RATES_HZ",
            "DATA_STREAM_GROUPS", "heartbeat", "home_position", "extended_sys_state", "pwm"]
@@ -122,7 +122,7 @@ class SnapshotBuilder:
 
     Parameters
     ----------
-    autopilot : the :class:`~fahex_sitl.sitl.vehicle_logic.Autopilot`.
+    autopilot : the :class:`~fahex_sitl.sitl.autopilot.Autopilot`.
     clock : the :class:`~fahex_sitl.sitl.clock.BootClock` of the MAVLink timestamps.
     """
 
