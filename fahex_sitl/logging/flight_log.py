@@ -136,7 +136,7 @@ def log_path_for(log_dir: Path, unix_s: float) -> Path:
 
 
 class FlightLogger:
-    """Writes a ULog of every armed period of an :class:`~fahex_sitl.sitl.vehicle_logic.Autopilot`.
+    """Writes a ULog of every armed period of an :class:`~fahex_sitl.sitl.autopilot.Autopilot`.
 
     Parameters
     ----------

@@ -1,7 +1,7 @@
 """``fahex-sitl run``: the SITL daemon — serves one vehicle's stack on its UDP links, at the pace of its clock.
 
 One process = one vehicle: the stack of :func:`~.stack.build_stack` (the closed loop — physics 1 kHz, cascade
-500 Hz —, the :class:`~.vehicle_logic.Autopilot` and the :class:`~.mavlink_vehicle.MavlinkVehicle` protocol state
+500 Hz —, the :class:`~.autopilot.Autopilot` and the :class:`~.mavlink_vehicle.MavlinkVehicle` protocol state
 machine) on the UDP links of :mod:`.links`, laid out from the command line by :mod:`.run_args` (PX4 SITL ports).
 Every link sends to its fixed remote (if any) and to the peers heard on it, from one socket; each link has its own
 telemetry schedule and parameter stream.
@@ -52,21 +52,10 @@ from .links import open_links, ready as ready_sockets
 from .run_args import DaemonConfig
 from .tlog import Tlogs
 
-# Old homes of what moved to links, tlog, run_args and stack (removed once every caller imports the new ones).
-from .addresses import parse_hostport  # noqa: F401
-from .links import MAX_PEERS, PEER_TIMEOUT_S, LinkConfig, UdpLink, _bound_socket  # noqa: F401
-from .run_args import (API_LOCAL_BASE, API_REMOTE_BASE, GCS_LOCAL_BASE, GCS_REMOTE,  # noqa: F401
-                       _signing_from_args, add_run_parser, cmd_run, config_from_args, signing_key)
-from .stack import compile_outlook as _compile_outlook  # noqa: F401
-from .tlog import TlogWriter, packet_key as _packet_key  # noqa: F401
-
 # numpy, pymavlink, numba and the engine are imported when a daemon is built, so that registering the ``run``
 # sub-command costs the other commands nothing.
 
-__all__ = ["SitlDaemon", "RunSummary", "AUTOPILOT_HZ",
-           # moved, re-exported:
-           "LinkConfig", "DaemonConfig", "UdpLink", "TlogWriter", "add_run_parser", "cmd_run", "parse_hostport",
-           "GCS_LOCAL_BASE", "GCS_REMOTE", "API_LOCAL_BASE", "API_REMOTE_BASE"]
+__all__ = ["SitlDaemon", "RunSummary", "AUTOPILOT_HZ"]
 
 _MAX_SLEEP_S = 0.02
 #: Simulated-time rate of the autopilot's Python logic (modes, mission, failsafes, land detector, battery). PX4 runs
@@ -79,14 +68,6 @@ _POLL_S = 0.0005        # wall seconds between two socket polls while the loop r
 _TIMERS_S = 0.001       # wall seconds between two runs of the protocol timers when nothing else is due
 _RERUN_PERIOD_S = 0.04  # wall seconds between live rerun frames (25 Hz)
 _SEVERITY = {0: "EMERG", 1: "ALERT", 2: "CRIT", 3: "ERROR", 4: "WARN", 5: "NOTICE", 6: "INFO", 7: "DEBUG"}
-
-
-def _file_services(daemon: Any, cfg: DaemonConfig):
-    """The flight logger and the file services of a daemon (moved to :func:`.stack.file_services`)."""
-    from .stack import file_services
-
-    return file_services(daemon.autopilot, daemon.mav, daemon.params, cfg.log_dir, cfg.sysid,
-                         getattr(daemon, "_log_line", None))
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """One vehicle's whole stack, without sockets or pacing: :func:`build_stack`.
 
 The closed loop (:class:`~.engine.ClosedLoop`, physics 1 kHz and cascade 500 Hz, rates and limits from the vehicle),
-the parameter store, the :class:`~.vehicle_logic.Autopilot`, the payload's winch, the
+the parameter store, the :class:`~.autopilot.Autopilot`, the payload's winch, the
 :class:`~.mavlink_vehicle.MavlinkVehicle` with its mission server, and (with a log directory) the PX4 ULog flight
 logger and the file services (log download, MAVFTP). ``fahex-sitl run`` (:mod:`.daemon`) serves this stack on its
 UDP links at the pace of its clock; the in-process tests drive the very same objects on a fake clock.
@@ -31,7 +31,7 @@ if TYPE_CHECKING:   # for the annotations only: importing these compiles flight 
     from ..sim.closed_loop import ClosedLoop
     from ..sim.options import EngineOptions
     from .mavlink_vehicle import MavlinkVehicle
-    from .vehicle_logic import Autopilot
+    from .autopilot import Autopilot
     from .winch import Winch
 
 # numpy, numba and the engine are imported inside build_stack: this module is imported when the ``run``
@@ -118,7 +118,7 @@ def build_stack(*, vehicle=None, controllers: Path | None = None, home: GeoPoint
     from ..sim.closed_loop import ClosedLoop
     from ..sim.options import EngineOptions
     from .mavlink_vehicle import MavlinkVehicle
-    from .vehicle_logic import Autopilot
+    from .autopilot import Autopilot
 
     vehicle = vehicle if isinstance(vehicle, VehicleConfig) else load_vehicle(vehicle)
     lim = vehicle.limits

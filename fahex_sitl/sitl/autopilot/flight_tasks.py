@@ -1,7 +1,7 @@
 """The flight modes that live in their own modules, as tasks of :class:`~fahex_sitl.sitl.autopilot.Autopilot`.
 
 A task has ``can_enter() -> str | None`` (a reason to refuse), ``enter()``, ``update(dt)`` (at every autopilot
-update while its mode is active) and ``leave()``. The manual modes share one :class:`~fahex_sitl.sitl.manual.Sticks`.
+update while its mode is active) and ``leave()``. The manual modes share one :class:`~fahex_sitl.sitl.autopilot.manual.Sticks`.
 """
 
 from __future__ import annotations
