@@ -32,6 +32,13 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=_rank)     # stable: each module keeps its own order
 
 
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: one and a half workers per core. About a quarter of the suite's worker time is spent waiting on
+    the wall clock (SITLs at 10x, MAVSDK subscriptions, link-loss and retry timers: measured 143 of 570 worker-s
+    on 2 cores), and a third worker fills it."""
+    return max(2, (3 * (os.cpu_count() or 1) + 1) // 2)
+
+
 def pytest_sessionstart(session):
     """With pytest-xdist, compile (or load) the closed loop once in the controller before the workers start: they
     then load it from numba's cache in a second instead of each compiling it (about a minute of CPU each in a fresh
