@@ -117,13 +117,16 @@ class CommandServer:
     handlers : ``MAV_CMD → handler``; the table is :attr:`handlers` and may be extended after construction.
     counters : where ``commands``, ``commands_duplicate`` and ``commands_unsupported`` are counted.
     always_served : commands never answered from the duplicate cache.
+    stamp : applied to every message the server makes (the ACK, the STATUSTEXT) before it is returned: a component
+        other than the autopilot marks its messages as its own with it.
     """
 
     def __init__(self, handlers: dict[int, Handler], counters: Counter | None = None, *,
-                 always_served: frozenset[int] = REQUEST_COMMANDS):
+                 always_served: frozenset[int] = REQUEST_COMMANDS, stamp: Callable[[Any], Any] = lambda m: m):
         self.handlers = handlers
         self.counters = Counter() if counters is None else counters
         self.always_served = frozenset(always_served)
+        self.stamp = stamp
         self._cache: dict[tuple, tuple[float, int]] = {}   # key → (wall time, result)
 
     def handle(self, msg: Any, now: float, link: int) -> list[Out]:
@@ -134,11 +137,11 @@ class CommandServer:
         cached = self._cache.get(key)
         if cached is not None and self._is_retry(cmd, now - cached[0]):
             self.counters["commands_duplicate"] += 1
-            return [Out(link, ack_msg(cmd, cached[1]))]
+            return [Out(link, self.stamp(ack_msg(cmd, cached[1])))]
         handler = self.handlers.get(cmd.command)
         if handler is None:
             self.counters["commands_unsupported"] += 1
-            return [Out(link, ack_msg(cmd, C.MAV_RESULT_UNSUPPORTED))]
+            return [Out(link, self.stamp(ack_msg(cmd, C.MAV_RESULT_UNSUPPORTED)))]
         try:
             verdict, extra = handler(cmd, now, link)
             result, text = int(verdict.result), verdict.text
@@ -147,10 +150,10 @@ class CommandServer:
         if len(self._cache) > _CACHE_PRUNE_AT:
             self._cache = {k: v for k, v in self._cache.items() if now - v[0] <= DUPLICATE_WINDOW_S}
         self._cache[key] = (now, result)
-        out = [Out(link, ack_msg(cmd, result))]
+        out = [Out(link, self.stamp(ack_msg(cmd, result)))]
         if text:
             severity = C.MAV_SEVERITY_INFO if result == C.MAV_RESULT_ACCEPTED else C.MAV_SEVERITY_WARNING
-            out.append(Out(None, statustext_msg(text, severity)))
+            out.append(Out(None, self.stamp(statustext_msg(text, severity))))
         return out + list(extra)
 
     def _is_retry(self, cmd: Command, age_s: float) -> bool:

@@ -347,8 +347,7 @@ class MavlinkVehicle:
 
     def _on_command(self, msg: Any, now: float, link: int) -> list[Out]:
         if self.winch is not None and msg.target_component == WINCH_COMPID and msg.target_system in (0, self.sysid):
-            direct, bcast = self.winch.handle_command(msg, now)
-            return [Out(link, m) for m in direct] + [Out(None, m) for m in bcast]
+            return self.winch.handle_command(msg, now, link)
         if not self.for_us(msg):
             return []
         return self.command_server.handle(msg, now, link)

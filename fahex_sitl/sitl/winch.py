@@ -5,9 +5,10 @@ Component
     Its own HEARTBEAT (``MAV_TYPE_WINCH``, ``MAV_AUTOPILOT_INVALID``) once a second on every link, and
     ``WINCH_STATUS`` (line length, speed, tension in kg, status flags) from compid 169 on the links' telemetry
     schedules (2 Hz by default, SET_MESSAGE_INTERVAL changes it). Commands addressed to compid 169 are answered by
-    it: ``MAV_CMD_DO_WINCH`` (below), ``REQUEST_MESSAGE`` of WINCH_STATUS; anything else is UNSUPPORTED. A
-    COMMAND_LONG re-sent with ``confirmation > 0`` within :data:`DUPLICATE_WINDOW_S` gets the first ACK again
-    and is not executed twice (a lost ACK must not pay the line out twice).
+    it, through the vehicle's command protocol (:class:`~fahex_sitl.mavlink.command_server.CommandServer`, its
+    messages stamped compid 169): ``MAV_CMD_DO_WINCH`` (below), ``REQUEST_MESSAGE`` of WINCH_STATUS; anything
+    else is UNSUPPORTED. A COMMAND_LONG re-sent with ``confirmation > 0`` within the server's duplicate window gets
+    the first ACK again and is not executed twice (a lost ACK must not pay the line out twice).
 The cable
     The compiled model already reads its cable length from the parameter vector at every step (a quintic
     pay-out ``L₀ → L₁`` over ``[t₀, t₀ + D]``, :func:`fahex_sitl.model.dynamics.winch`): every winch motion is
@@ -29,13 +30,14 @@ The cable
 from __future__ import annotations
 
 import math
-import struct
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from ..mavlink.command_server import Command, CommandServer, Out
 from ..model import layout as L
 from ..model.dynamics import winch as cable_length
+from .autopilot.events import Verdict
 
 __all__ = ["WINCH_COMPID", "Winch", "RATE_MAX_M_S", "STATUS_RATE_HZ", "FLAG"]
 
@@ -48,7 +50,6 @@ TOUCHDOWN_S = 1.0           # DELIVER: time on the ground before reeling up
 LOCKING_S = 0.5             # the locking sequence
 LOAD_PAYLOAD_M = 0.5        # LOAD_PAYLOAD: line paid out beyond the shortest length to present the hook
 STATUS_RATE_HZ = 2.0        # default WINCH_STATUS rate
-DUPLICATE_WINDOW_S = 3.0    # a re-sent DO_WINCH (confirmation > 0) this soon is answered, not executed again
 _AT = 0.005                 # m: "at" a length
 #: MAV_WINCH_STATUS_FLAG bits (the MAVLink common set; pymavlink 2.4 names only the first four)
 FLAG = {"healthy": 1, "fully_retracted": 2, "moving": 4, "clutch_engaged": 8, "locked": 16, "dropping": 32,
@@ -76,7 +77,8 @@ class Winch:
         self._phase_t = 0.0          # sim time the phase began
         self._next_hb = -math.inf
         self.counters = {"commands": 0, "refused": 0}
-        self._last: tuple | None = None   # (sender, command, params), wall time, result of the last DO_WINCH
+        self.command_server = CommandServer({C.MAV_CMD_DO_WINCH: self._on_do_winch,
+                                             C.MAV_CMD_REQUEST_MESSAGE: self._on_request_message}, stamp=self._mine)
 
     # ---- the cable -----------------------------------------------------------------------------------------------
     def length(self) -> tuple[float, float]:
@@ -242,9 +244,6 @@ class Winch:
         return self._mine(C.MAVLink_heartbeat_message(C.MAV_TYPE_WINCH, C.MAV_AUTOPILOT_INVALID, 0, 0,
                                                       C.MAV_STATE_ACTIVE if active else C.MAV_STATE_STANDBY, 3))
 
-    def ack(self, command: int, result: int, src: tuple[int, int]) -> Any:
-        return self._mine(C.MAVLink_command_ack_message(command, result, 0, 0, src[0], src[1]))
-
     def tick(self, now: float) -> list[Any]:
         """The sequences, and the HEARTBEAT when due (once a wall second); returns the messages to broadcast."""
         self.update()
@@ -253,29 +252,18 @@ class Winch:
             return [self.heartbeat()]
         return []
 
-    def handle_command(self, msg: Any, now: float) -> tuple[list, list]:
-        """A COMMAND_LONG / COMMAND_INT addressed to compid 169 → (replies to the sender, broadcasts)."""
-        src = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
-        cmd = int(msg.command)
-        p = tuple(float(v) for v in (msg.param1, msg.param2, msg.param3, msg.param4))
-        extra: list = []
-        text = ""
-        key = (src, cmd, tuple(struct.pack("<4f", *p)))
-        retry = getattr(msg, "confirmation", 0) > 0          # a COMMAND_LONG re-sent: its ACK was lost
-        if cmd == C.MAV_CMD_DO_WINCH and retry and self._last is not None and self._last[0] == key \
-                and now - self._last[1] <= DUPLICATE_WINDOW_S:
-            return [self.ack(cmd, self._last[2], src)], []     # answered again, not executed again
-        if cmd == C.MAV_CMD_DO_WINCH:
-            result, text = self.command(p)
-            self._last = (key, now, result)
-        elif cmd == C.MAV_CMD_REQUEST_MESSAGE and p[0] in (C.MAVLINK_MSG_ID_WINCH_STATUS,
-                                                           C.MAVLINK_MSG_ID_HEARTBEAT):
-            result = C.MAV_RESULT_ACCEPTED
-            extra = [self.status(now) if p[0] == C.MAVLINK_MSG_ID_WINCH_STATUS else self.heartbeat()]
-        else:
-            result = C.MAV_RESULT_UNSUPPORTED
-        bcast = []
-        if text:
-            sev = C.MAV_SEVERITY_WARNING if result != C.MAV_RESULT_ACCEPTED else C.MAV_SEVERITY_INFO
-            bcast.append(self._mine(C.MAVLink_statustext_message(sev, text.encode("ascii", "replace")[:50])))
-        return [self.ack(cmd, result, src)] + extra, bcast
+    def handle_command(self, msg: Any, now: float, link: int) -> list[Out]:
+        """A COMMAND_LONG / COMMAND_INT addressed to compid 169 → its ACK (to the sender, on ``link``) and what
+        follows it."""
+        return self.command_server.handle(msg, now, link)
+
+    def _on_do_winch(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list]:
+        result, text = self.command(cmd.p)
+        return Verdict(result, text), []
+
+    def _on_request_message(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list]:
+        if cmd.p[0] == C.MAVLINK_MSG_ID_WINCH_STATUS:
+            return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, self.status(now))]
+        if cmd.p[0] == C.MAVLINK_MSG_ID_HEARTBEAT:
+            return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, self.heartbeat())]
+        return Verdict(C.MAV_RESULT_UNSUPPORTED), []
