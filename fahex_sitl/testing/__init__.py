@@ -291,7 +291,9 @@ class Sitl:
         conn = mavutil.mavlink_connection(self.pymavlink_url, source_system=source_system,
                                           source_component=source_component)
         if self.key is not None:
-            conn.setup_signing(self.key, sign_outgoing=True, initial_timestamp=_signing_timestamp())
+            from ..mavlink.signing import signing_timestamp
+
+            conn.setup_signing(self.key, sign_outgoing=True, initial_timestamp=signing_timestamp())
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
@@ -307,7 +309,3 @@ class Sitl:
     def __repr__(self) -> str:
         state = "running" if self.running else ("stopped" if self.proc is not None else "not started")
         return f"Sitl(sysid={self.sysid}, {self.pymavlink_url}, {state})"
-
-
-def _signing_timestamp() -> int:
-    return int((time.time() - 1420070400.0) * 1e5)
