@@ -113,16 +113,12 @@ class Engine:
         return self._run_local(fn, chunks)
 
     def _run_local(self, fn: Callable, chunks: list) -> Iterator[tuple[str, object]]:
-        from ..processes import pool_context
+        from ..processes import WorkerPool
 
-        pool = pool_context().Pool(min(self.workers, len(chunks)), initializer=_ignore_sigint)
-        try:
-            for res in pool.imap_unordered(fn, chunks):
+        # Ctrl-C or an error: the pool's close() drops the running chunks (never half-written)
+        with WorkerPool(fn, min(self.workers, len(chunks)), initializer=_ignore_sigint) as pool:
+            for res in pool.imap_unordered(chunks):
                 yield from res
-            pool.close()
-        finally:
-            pool.terminate()  # Ctrl-C or an error: the running chunks are dropped, never half-written
-            pool.join()
 
     def _run_dask(self, fn: Callable, chunks: list) -> Iterator[tuple[str, object]]:
         from distributed import as_completed

@@ -17,16 +17,16 @@ def map_in_order(fn: Callable[[Any], Any], jobs: Sequence, workers: int,
                  step: Callable[[Any, Any], None] | None = None) -> list:
     """``[fn(job) for job in jobs]``, in job order whatever finishes first; ``step(job, result)`` after each.
 
-    With more than one worker the jobs run in a process pool (:func:`~fahex_sitl.processes.pool_context`; ``fn`` must
+    With more than one worker the jobs run in a process pool (:class:`~fahex_sitl.processes.WorkerPool`; ``fn`` must
     be a module-level function); the results do
     not depend on where they ran.
     """
     out: list = []
     if workers > 1:
-        from ..processes import pool_context
+        from ..processes import WorkerPool
 
-        with pool_context().Pool(workers) as pool:
-            for job, r in zip(jobs, pool.imap(fn, jobs)):
+        with WorkerPool(fn, min(workers, len(jobs))) as pool:
+            for job, r in zip(jobs, pool.imap(jobs)):
                 out.append(r)
                 if step is not None:
                     step(job, r)
