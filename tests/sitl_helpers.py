@@ -135,3 +135,21 @@ def download_mission(conn, timeout: float = 20.0):
 
 def near(a: float, b: float, tol: float) -> bool:
     return math.isfinite(a) and abs(a - b) <= tol
+
+
+def fahex_cli(args, *, cwd=None, env=None, timeout: float = 300.0):
+    """``fahex-sitl ARGS`` with its output (as ``subprocess.run(..., capture_output=True, text=True)``): a child of
+    the test process's pre-loaded launcher (:mod:`fahex_sitl.testing.launcher`, the same command in its own
+    process, without the ~0.6-1.7 s of imports), or a fresh process where the launcher cannot stand in for one."""
+    import subprocess
+    import sys
+
+    from fahex_sitl.testing.launcher import default_launcher, fork_enabled
+
+    args = [str(a) for a in args]
+    if fork_enabled():
+        launcher = default_launcher()
+        if launcher.compatible(dict(os.environ if env is None else env)):
+            return launcher.run(["fahex-sitl", *args], cwd=cwd, env=env, timeout=timeout)
+    return subprocess.run([sys.executable, "-m", "fahex_sitl.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          env=env, timeout=timeout)

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from sitl_helpers import fahex_cli
+
 CLI = [sys.executable, "-m", "fahex_sitl.cli"]
 # the default engine unless a test names a scheduler; an unreachable one is given up after 3 s, not dask's 30 s
 ENV = {**os.environ, "DASK_SCHEDULER_ADDRESS": "", "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "3s"}
@@ -105,9 +107,8 @@ def test_montecarlo_draws_identical_on_a_dask_cluster(cluster, tmp_path):
     ``--scheduler`` (two workers, completion order free)."""
     scn = _scenario(tmp_path, "mc", 1.0)
     args = [*CLI, "montecarlo", str(scn), "--draws", "24", "--seed", "7", "--json", "--no-plots"]
-    local = subprocess.run(args, capture_output=True, text=True, env=ENV, timeout=300)
-    dask = subprocess.run(args + ["--scheduler", cluster["address"]], capture_output=True, text=True, env=ENV,
-                          timeout=300)
+    local = fahex_cli(args[len(CLI):], env=ENV, timeout=300)
+    dask = fahex_cli([*args[len(CLI):], "--scheduler", cluster["address"]], env=ENV, timeout=300)
     assert local.returncode == 0 and dask.returncode == 0, (local.stderr, dask.stderr)
     a, b = json.loads(local.stdout), json.loads(dask.stdout)
     assert a["engine"].startswith("local pool") and b["engine"].startswith("dask") and "2 workers" in b["engine"]
@@ -146,8 +147,8 @@ def test_campaign_survives_a_killed_worker(cluster, tmp_path):
     r = json.loads(stdout)
     keys = [json.loads(x)["key"] for x in _rows(out)]
     assert at_kill < 36 and len(keys) == 36 == len(set(keys)) and r["done"] == r["ran"] == 36
-    local = subprocess.run([*CLI, "campaign", str(camp), "--out", str(tmp_path / "local"), "--workers", "1",
-                            "--json", "--no-plots"], capture_output=True, text=True, env=ENV, timeout=300)
+    local = fahex_cli(["campaign", str(camp), "--out", str(tmp_path / "local"), "--workers", "1", "--json",
+                       "--no-plots"], env=ENV, timeout=300)
     assert local.returncode == proc.returncode, local.stderr
     import pyarrow.parquet as pq
 
@@ -177,14 +178,14 @@ def test_campaign_ctrl_c_then_resume_does_not_redo_finished_flights(tmp_path):
     before = _rows(out)
     assert first["interrupted"] and first["done"] == len(before) and 3 <= len(before) < 30
     assert (out / "results.parquet").exists()
-    again = subprocess.run(args, capture_output=True, text=True, env=ENV, timeout=300)
+    again = fahex_cli(args[len(CLI):], env=ENV, timeout=300)
     assert again.returncode in (0, 1), again.stderr  # 1: a flight crashed (rotor 2 out), not a failure here
     r = json.loads(again.stdout)
     after = _rows(out)
     assert r["skipped"] == len(before) and r["ran"] == 30 - len(before) and r["done"] == 30
     assert after[:len(before)] == before and len(after) == 30 == len({json.loads(x)["key"] for x in after})
     assert again.stderr == ""  # no progress under --json
-    third = json.loads(subprocess.run(args, capture_output=True, text=True, env=ENV, timeout=300).stdout)
+    third = json.loads(fahex_cli(args[len(CLI):], env=ENV, timeout=300).stdout)
     assert third["ran"] == 0 and third["skipped"] == 30
 
 
@@ -224,25 +225,23 @@ def test_campaign_file_mistakes_are_one_line(tmp_path, body, words):
     _scenario(tmp_path, "short", 1.0)
     camp = tmp_path / "bad.yaml"
     camp.write_text(f"name: bad\nscenarios: [short.yaml]\n{body}\n")
-    r = subprocess.run([*CLI, "campaign", str(camp), "--out", str(tmp_path / "o")], capture_output=True, text=True,
-                       env=ENV, timeout=120)
+    r = fahex_cli(["campaign", str(camp), "--out", str(tmp_path / "o")], env=ENV, timeout=120)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), r.stderr
     assert all(w in r.stderr for w in words), r.stderr
 
 
 def test_unreachable_scheduler_and_changed_campaign_are_refused(tmp_path):
     camp = _campaign(tmp_path, draws=1, duration=1.0)
-    bad = subprocess.run([*CLI, "campaign", str(camp), "--out", str(tmp_path / "o"), "--scheduler",
-                          "tcp://127.0.0.1:9"], capture_output=True, text=True, env=ENV, timeout=120)
+    bad = fahex_cli(["campaign", str(camp), "--out", str(tmp_path / "o"), "--scheduler", "tcp://127.0.0.1:9"],
+                    env=ENV, timeout=120)
     assert bad.returncode == 2 and "--scheduler" in bad.stderr and bad.stderr.count("\n") == 1, bad.stderr
-    ok = subprocess.run([*CLI, "campaign", str(camp), "--out", str(tmp_path / "o"), "--workers", "1", "--json"],
-                        capture_output=True, text=True, env=ENV, timeout=120)
+    ok = fahex_cli(["campaign", str(camp), "--out", str(tmp_path / "o"), "--workers", "1", "--json"], env=ENV,
+                   timeout=120)
     assert ok.returncode == 0, ok.stderr
     assert {Path(p).name for p in json.loads(ok.stdout)["figures"]} == {"campaign_camp_hist.png",
                                                                       "campaign_camp_worst.png"}
     camp.write_text(camp.read_text().replace("draws: 1", "draws: 2"))
-    again = subprocess.run([*CLI, "campaign", str(camp), "--out", str(tmp_path / "o")], capture_output=True,
-                           text=True, env=ENV, timeout=120)
+    again = fahex_cli(["campaign", str(camp), "--out", str(tmp_path / "o")], env=ENV, timeout=120)
     assert again.returncode == 2 and "another version" in again.stderr, again.stderr
 
 

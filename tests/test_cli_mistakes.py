@@ -1,6 +1,11 @@
 """Bad input everywhere: each mistake gives exit status 2 and one line ``error: …`` on stderr naming
 what is wrong, never a traceback — for every subcommand, for the scripts in ``tools/``, and for errors raised in
-the Monte Carlo worker processes. Plus ``--version`` and a ``--help`` without reStructuredText markup."""
+the Monte Carlo worker processes. Plus ``--version`` and a ``--help`` without reStructuredText markup.
+
+``fahex-sitl`` command lines run as children of the test process's pre-loaded launcher
+(:mod:`fahex_sitl.testing.launcher`): each is its own process, with its own exit status and streams, as a fresh
+``fahex-sitl`` would be, without paying the ~0.6 s of imports each time. ``--version`` and the tools run as fresh
+processes."""
 
 from __future__ import annotations
 
@@ -9,14 +14,20 @@ import sys
 
 import pytest
 
+from fahex_sitl.testing.launcher import default_launcher, fork_enabled
 from sitl_helpers import MISSIONS, ROOT
 
-CLI = [sys.executable, "-m", "fahex_sitl.cli"]
+CLI = ["fahex-sitl"]
 TOOLS = ROOT / "tools"
 
 
-def run(cmd, timeout=300, **kw):
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kw)
+def run(cmd, timeout=300, cwd=None):
+    """``cmd`` (``fahex-sitl ...`` through the launcher, anything else as a fresh process) with its output."""
+    if cmd[0] == "fahex-sitl" and fork_enabled():
+        return default_launcher().run(cmd, cwd=cwd, timeout=timeout)
+    if cmd[0] == "fahex-sitl":
+        cmd = [sys.executable, "-m", "fahex_sitl.cli", *cmd[1:]]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=cwd)
 
 
 def assert_one_line(r, *words):
@@ -96,7 +107,7 @@ def test_monte_carlo_worker_error_reaches_the_user_as_one_line(tmp_path):
 def test_version_from_package_metadata():
     from importlib.metadata import version
 
-    r = run([*CLI, "--version"])
+    r = run([sys.executable, "-m", "fahex_sitl.cli", "--version"])
     assert r.returncode == 0 and r.stdout.strip() == f"fahex-sitl {version('fahex-sitl')}"
 
 

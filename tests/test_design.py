@@ -83,12 +83,10 @@ def test_neglected_motor_lag_shows_where_it_bites(shipped):
 @pytest.fixture(scope="module")
 def redesign(tmp_path_factory):
     """``fahex-sitl design --json`` run afresh into a temporary directory."""
-    import subprocess
-    import sys
+    from sitl_helpers import fahex_cli
 
     out = tmp_path_factory.mktemp("controllers")
-    r = subprocess.run([sys.executable, "-m", "fahex_sitl.cli", "design", "--json", "--no-plots", "--output",
-                        str(out)], capture_output=True, text=True, timeout=600)
+    r = fahex_cli(["design", "--json", "--no-plots", "--output", str(out)], timeout=600)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout), load_cascade(out, vehicle_hash=V.hash(), dt=DT)
 

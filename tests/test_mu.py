@@ -128,11 +128,10 @@ def test_continuous_cascade_matches_discrete_modes(cascade):
 def analyzed():
     """``fahex-sitl analyze --json`` as a user runs it (no flights, 200 draws per box), once for the module."""
     import json
-    import subprocess
-    import sys
 
-    r = subprocess.run([sys.executable, "-m", "fahex_sitl.cli", "analyze", "--json", "--no-plots", "--no-flight",
-                        "--draws", "200"], capture_output=True, text=True, timeout=600)
+    from sitl_helpers import fahex_cli
+
+    r = fahex_cli(["analyze", "--json", "--no-plots", "--no-flight", "--draws", "200"], timeout=600)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout)
 

@@ -17,8 +17,8 @@ Outside pytest, the same class is a context manager::
 Each vehicle gets its own links: the SITL sends to ``127.0.0.1:P`` (pymavlink listens there: ``udpin:``) and to
 ``127.0.0.1:Q`` (MAVSDK: ``udpin://``), P and Q free ports picked at start, so that it never touches PX4's
 14550/14540 and any number can fly at once. Readiness is the daemon's "ready" line (after the flight code is
-compiled or loaded from numba's cache: the very first start on a machine takes ~15-50 s, later ones well under
-a second). The daemon's stderr goes to ``log_path``, every packet in both directions to ``tlog_path``, and
+compiled or loaded from numba's cache: the very first start on a machine takes ~15-50 s). On Linux the process is
+forked from this process's pre-loaded launcher (:mod:`.launcher`), so that a start costs ~0.1 s of CPU, not ~1.7 s. The daemon's stderr goes to ``log_path``, every packet in both directions to ``tlog_path``, and
 ``stop()`` (SIGTERM, as Ctrl-C) leaves the run summary in ``stats``.
 
 Importing this module sets ``MAVLINK20=1`` unless set (the SITL speaks MAVLink 2, and pymavlink picks its wire
@@ -43,6 +43,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 os.environ.setdefault("MAVLINK20", "1")
+
+from .launcher import LaunchedProcess, default_launcher, fork_enabled  # noqa: E402 - after MAVLINK20
 
 __all__ = ["Sitl", "SitlError", "free_udp_port", "sitl_command"]
 
@@ -127,6 +129,9 @@ class Sitl:
     links : ``fahex-sitl run`` link options to use instead of the two ``--out`` links, e.g. ``["--listen", "5760"]``
         or ``[]`` for PX4's default ports; ``pymavlink_url`` and ``mavsdk_url`` (and ``connect()``) are then None.
     ready_timeout : seconds to wait for "ready" (the first start compiles the flight code).
+    fork : start the vehicle as a child of this process's pre-loaded launcher (:mod:`.launcher`: ~0.1 s instead of
+        ~1.7 s of start-up CPU, the same ``fahex-sitl run``), or as a fresh process (False). Default: on Linux,
+        unless ``FAHEX_SITL_FORK=0``.
 
     Attributes
     ----------
@@ -143,7 +148,8 @@ class Sitl:
                  vehicle: str | os.PathLike | None = None, signing_key: bytes | str | None = None,
                  home: Any = None, *, sysid: int | None = None, workdir: str | os.PathLike | None = None,
                  extra_args: tuple[str, ...] | list[str] = (), links: list[str] | tuple[str, ...] | None = None,
-                 ready_timeout: float = 300.0):
+                 ready_timeout: float = 300.0, fork: bool | None = None):
+        self.fork = fork_enabled() if fork is None else bool(fork)
         self.sysid = int(sysid) if sysid is not None else (next(_SYSIDS) - 1) % 254 + 1
         if not 1 <= self.sysid <= 254:
             raise ValueError(f"sysid must be 1..254, got {self.sysid}")
@@ -159,7 +165,7 @@ class Sitl:
         self.ready_timeout = float(ready_timeout)
         self.stats: dict | None = None
         self.returncode: int | None = None
-        self.proc: subprocess.Popen | None = None
+        self.proc: subprocess.Popen | LaunchedProcess | None = None
         self._ready = threading.Event()
         self._saw_ready = False
         self._reader: threading.Thread | None = None
@@ -201,7 +207,8 @@ class Sitl:
             key_file = self.workdir / f"sitl_{self.sysid}.key"
             key_file.write_text(self.key.hex())
             args += ["--signing-key-file", str(key_file)]
-        self.args = [*sitl_command(), *args, *map(str, extra_args)]
+        self._cli_args = [*args, *map(str, extra_args)]
+        self.args = [*sitl_command(), *self._cli_args]
         for i, a in enumerate(self.args[:-1]):
             if a == "--tlog":
                 self.tlog_path = Path(self.args[i + 1])
@@ -220,8 +227,12 @@ class Sitl:
         """Start the process and wait for "ready" (SitlError with the daemon's output if it does not come)."""
         if self.proc is not None:
             return self
-        self.proc = subprocess.Popen(self.args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.PIPE)
+        streams = dict(stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        launcher = default_launcher() if self.fork else None
+        if launcher is not None and launcher.compatible(dict(os.environ)):
+            self.proc = launcher.popen(["fahex-sitl", *self._cli_args], **streams)
+        else:
+            self.proc = subprocess.Popen(self.args, **streams)
         self._reader = threading.Thread(target=self._read_stderr, name=f"sitl-{self.sysid}-stderr", daemon=True)
         self._reader.start()
         # "ready" must have been seen: the event is also set when stderr closes (the daemon gave up), and at that
