@@ -21,6 +21,7 @@ Field types supported: ``float``, ``int``, ``bool``, ``str``, ``tuple[float, ...
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -144,12 +145,17 @@ def _convert(value: Any, tp: Any, meta: Mapping[str, Any], source: str, key: str
     return value
 
 
+@functools.lru_cache(maxsize=None)
+def _fields_of(cls: type) -> tuple[dict[str, Any], dict[str, dataclasses.Field]]:
+    """A config dataclass's resolved annotations and fields (resolving string annotations costs half of a load)."""
+    return typing.get_type_hints(cls), {f.name: f for f in dataclasses.fields(cls)}
+
+
 def from_mapping(cls: type[T], data: Mapping[str, Any], source: str = "<config>", prefix: str = "") -> T:
     """Build dataclass ``cls`` from ``data``, validating every key; raise :class:`ConfigError` on the first error."""
     if not isinstance(data, Mapping):
         raise ConfigError(source, prefix, f"expected a mapping, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
+    hints, fields = _fields_of(cls)
     for k in data:
         if k not in fields:
             key = f"{prefix}.{k}" if prefix else str(k)
