@@ -32,6 +32,7 @@ lower bound is achieved by an explicit perturbation of size ``1/λ``.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 from typing import Sequence
@@ -92,96 +93,85 @@ class MuUpper:
     x: np.ndarray  # optimiser parameters (warm start for the next frequency)
 
 
-def _n_params(blocks: BlockStructure) -> int:
-    n = 0
-    for b in blocks:
-        r = b.size
-        if b.kind == "full":
-            n += 1
-        else:
-            n += r * r  # L: r log-diagonal + r(r-1)/2 complex
+class _Scalings:
+    """The D–G scalings' parameters laid out as index arrays, built once per block structure.
+
+    Per scalar block of size r: r logarithms of the diagonal of L (D = L Lᴴ, lower triangular), then r(r−1)/2
+    complex entries below it; for a real block also r real diagonal entries of G, then r(r−1)/2 complex entries
+    above it (G Hermitian). A full block has one parameter, log of its D = e^x I. :meth:`unpack` and :meth:`grad`
+    then cost a few array operations whatever the number of blocks (the analysis evaluates them ~10⁵ times).
+    """
+
+    def __init__(self, blocks: BlockStructure):
+        self.n = sum(b.size for b in blocks)
+        cols: dict[str, list] = {name: [] for name in ("ld_pos", "ld_par", "ld_half", "lo_i", "lo_j", "lo_re",
+                                                       "gd_pos", "gd_par", "gu_i", "gu_j", "gu_re")}
+
+        def add(**kw) -> None:
+            for name, value in kw.items():
+                cols[name].append(value)
+
+        k = 0
+        for (i0, _), b in zip(_offsets(blocks), blocks):
+            r = b.size
+            if b.kind == "full":       # D = e^x I: L = e^(x/2) I
+                for i in range(r):
+                    add(ld_pos=i0 + i, ld_par=k, ld_half=0.5)
+                k += 1
+                continue
+            for i in range(r):
+                add(ld_pos=i0 + i, ld_par=k + i, ld_half=1.0)
+            k += r
+            for i in range(r):
+                for j in range(i):
+                    add(lo_i=i0 + i, lo_j=i0 + j, lo_re=k)     # imaginary part at k + 1
+                    k += 2
             if b.kind == "real":
-                n += r * r  # G: r real diagonal + r(r-1)/2 complex
-    return n
+                for i in range(r):
+                    add(gd_pos=i0 + i, gd_par=k + i)
+                k += r
+                for i in range(r):
+                    for j in range(i + 1, r):
+                        add(gu_i=i0 + i, gu_j=i0 + j, gu_re=k)
+                        k += 2
+        self.npar = k
+        for name, values in cols.items():
+            setattr(self, name, np.array(values, float if name == "ld_half" else int))
+        self.log_mask = np.zeros(k, bool)       # the logarithms of D's diagonal
+        self.log_mask[self.ld_par] = True
+
+    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(D, G, L) of the parameters ``x``."""
+        n = self.n
+        L = np.zeros((n, n), complex)
+        L[self.ld_pos, self.ld_pos] = np.exp(self.ld_half * x[self.ld_par])
+        L[self.lo_i, self.lo_j] = x[self.lo_re] + 1j * x[self.lo_re + 1]
+        G = np.zeros((n, n), complex)
+        G[self.gd_pos, self.gd_pos] = x[self.gd_par]
+        upper = x[self.gu_re] + 1j * x[self.gu_re + 1]
+        G[self.gu_i, self.gu_j] = upper
+        G[self.gu_j, self.gu_i] = upper.conj()
+        return L @ L.conj().T, G, L
+
+    def grad(self, L: np.ndarray, XD: np.ndarray, XG: np.ndarray) -> np.ndarray:
+        """Chain rule from dλ = tr(XD dD) + tr(XG dG) to the parameters (dλ = 2 Re Σ_ij P_ji dL_ij, P = Lᴴ XD)."""
+        P = L.conj().T @ XD
+        g = np.zeros(self.npar)
+        d = self.ld_pos
+        np.add.at(g, self.ld_par, 2.0 * self.ld_half * np.real(P[d, d] * L[d, d]))
+        p_ji = P[self.lo_j, self.lo_i]
+        g[self.lo_re] = 2.0 * p_ji.real
+        g[self.lo_re + 1] = -2.0 * p_ji.imag
+        g[self.gd_par] = np.real(XG[self.gd_pos, self.gd_pos])
+        xg = XG[self.gu_i, self.gu_j]
+        g[self.gu_re] = 2.0 * xg.real
+        g[self.gu_re + 1] = 2.0 * xg.imag
+        return g
 
 
-def _log_mask(blocks: BlockStructure) -> np.ndarray:
-    """True at the parameters that are logarithms of D's diagonal (as laid out by :func:`_unpack`)."""
-    m = []
-    for b in blocks:
-        r = b.size
-        if b.kind == "full":
-            m.append(True)
-            continue
-        m += [True] * r + [False] * (r * (r - 1))
-        if b.kind == "real":
-            m += [False] * (r * r)
-    return np.array(m, bool)
-
-
-def _unpack(x: np.ndarray, blocks: BlockStructure, n: int):
-    D = np.zeros((n, n), complex)
-    G = np.zeros((n, n), complex)
-    Ls = []
-    k = 0
-    for (i0, i1), b in zip(_offsets(blocks), blocks):
-        r = b.size
-        if b.kind == "full":
-            D[i0:i1, i0:i1] = np.exp(x[k]) * np.eye(r)
-            Ls.append(None)
-            k += 1
-            continue
-        L = np.diag(np.exp(x[k:k + r])).astype(complex)
-        k += r
-        for i in range(r):
-            for j in range(i):
-                L[i, j] = x[k] + 1j * x[k + 1]
-                k += 2
-        D[i0:i1, i0:i1] = L @ L.conj().T
-        Ls.append(L)
-        if b.kind == "real":
-            g = np.diag(x[k:k + r]).astype(complex)
-            k += r
-            for i in range(r):
-                for j in range(i + 1, r):
-                    g[i, j] = x[k] + 1j * x[k + 1]
-                    g[j, i] = x[k] - 1j * x[k + 1]
-                    k += 2
-            G[i0:i1, i0:i1] = g
-    return D, G, Ls
-
-
-def _grad(x: np.ndarray, blocks: BlockStructure, Ls, XD: np.ndarray, XG: np.ndarray) -> np.ndarray:
-    """Chain rule from dλ = tr(XD dD) + tr(XG dG) to the parameters."""
-    g = np.zeros_like(x)
-    k = 0
-    for (i0, i1), b, L in zip(_offsets(blocks), blocks, Ls):
-        r = b.size
-        xd = XD[i0:i1, i0:i1]
-        if b.kind == "full":
-            g[k] = np.exp(x[k]) * np.real(np.trace(xd))
-            k += 1
-            continue
-        P = L.conj().T @ xd  # dλ = 2 Re Σ_ij P_ji dL_ij
-        for i in range(r):
-            g[k + i] = 2.0 * np.real(P[i, i] * L[i, i])
-        k += r
-        for i in range(r):
-            for j in range(i):
-                g[k] = 2.0 * np.real(P[j, i])
-                g[k + 1] = -2.0 * np.imag(P[j, i])
-                k += 2
-        if b.kind == "real":
-            xg = XG[i0:i1, i0:i1]
-            for i in range(r):
-                g[k + i] = np.real(xg[i, i])
-            k += r
-            for i in range(r):
-                for j in range(i + 1, r):
-                    g[k] = 2.0 * np.real(xg[i, j])
-                    g[k + 1] = 2.0 * np.imag(xg[i, j])
-                    k += 2
-    return g
+@functools.lru_cache(maxsize=64)
+def _scalings(blocks: tuple) -> _Scalings:
+    return _Scalings(blocks)
 
 
 class _Certified(Exception):
@@ -212,7 +202,8 @@ def mu_upper(M: np.ndarray, blocks: BlockStructure, x0: np.ndarray | None = None
     if sum(b.size for b in blocks) != n or M.shape != (n, n):
         raise ValueError("block structure does not match M")
     scale = float(np.linalg.norm(M, 2))
-    npar = _n_params(blocks)
+    lay = _scalings(tuple(blocks))
+    npar = lay.npar
     if scale == 0.0:
         return MuUpper(0.0, np.eye(n, dtype=complex), np.zeros((n, n), complex), np.zeros(npar))
     Mn = M / scale
@@ -221,12 +212,12 @@ def mu_upper(M: np.ndarray, blocks: BlockStructure, x0: np.ndarray | None = None
 
     # D's log-diagonal is kept within ±8 (BFGS cannot run off to a singular D; certificates need cond(D) <= 1e10),
     # the other parameters within ±60
-    lim = np.where(_log_mask(blocks), 8.0, 60.0)
+    lim = np.where(lay.log_mask, 8.0, 60.0)
 
     def fun(x: np.ndarray):
         if not np.all(np.abs(x) < lim):
             return 1e6, -np.sign(x) * (np.abs(x) >= lim)
-        D, G, Ls = _unpack(x, blocks, n)
+        D, G, L = lay.unpack(x)
         H = Mh @ D @ Mn + 1j * (G @ Mn - Mh @ G)
         H = 0.5 * (H + H.conj().T)
         try:
@@ -250,7 +241,7 @@ def mu_upper(M: np.ndarray, blocks: BlockStructure, x0: np.ndarray | None = None
         a = Mn @ v
         XD = np.outer(a, a.conj()) - lam * np.outer(v, v.conj())
         XG = 1j * (np.outer(a, v.conj()) - np.outer(v, a.conj()))
-        return lam, _grad(x, blocks, Ls, XD, XG)
+        return lam, lay.grad(L, XD, XG)
 
     starts = [np.zeros(npar)] if x0 is None else [np.asarray(x0, float)]
     for xs in starts:
@@ -260,7 +251,7 @@ def mu_upper(M: np.ndarray, blocks: BlockStructure, x0: np.ndarray | None = None
                 minimize(fun, xs, jac=True, method="BFGS", options={"maxiter": maxiter, "gtol": 1e-9})
         except _Certified:
             break
-    D, G, _ = _unpack(best["x"], blocks, n)
+    D, G, _ = lay.unpack(best["x"])
     lam = best["lam"]
     val = 0.0 if lam <= 0 else float(np.sqrt(lam)) * scale
     return MuUpper(val, D, G, best["x"])
