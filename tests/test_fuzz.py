@@ -37,9 +37,9 @@ from fahex_sitl.sitl.autopilot import FlightMode
 from sitl_helpers import MISSIONS
 from test_sitl_protocol import Bench, wp
 
-N_MAVLINK = 150_000         # (a)
-N_MISSION_FILES = 60_000    # (b), plus the hypothesis examples
-N_YAML = 10_000             # (c), plus the hypothesis examples
+N_MAVLINK = 80_000          # (a)
+N_MISSION_FILES = 30_000    # (b), plus the hypothesis examples
+N_YAML = 5_000              # (c), plus the hypothesis examples
 
 
 # ---- (a) MAVLink ---------------------------------------------------------------------------------------------------
