@@ -25,7 +25,7 @@ def _numba_cache_dir() -> None:
         return
     h = hashlib.sha1()
     root = Path(__file__).resolve().parent
-    for sub in ("model", "control", "allocation", "sitl"):  # the compiled tick path
+    for sub in ("model", "control", "allocation", "sim", "sitl"):  # the compiled tick path and what it reads
         for p in sorted((root / sub).glob("*.py")):
             h.update(p.name.encode())
             h.update(p.read_bytes())
