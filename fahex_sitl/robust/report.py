@@ -240,13 +240,16 @@ def plot_analysis(r: dict, out: Path) -> list[Path]:
     ax[1].semilogx(np.abs(s)[m], c["md_lo"][m], "rx", label="lower")
     ax[1].set(xlabel="|s| on the sector boundary", ylabel="mu",
               title=f"modal (Re<-0.6, zeta>0.55), margin {r['modal_margin']:.3f}")
-    ax[2].semilogx(np.maximum(c["wc_w"], 1e-4), c["wc_up"], label="worst case over the box (upper bound)")
-    ax[2].semilogx(np.maximum(c["wc_w"], 1e-4), c["wc_nom"], "--", label="nominal")
-    ax[2].axhline(p_nom := r["paper"]["nominal_gain"], color="k", lw=0.6, ls=":", label=f"paper nominal {p_nom}")
+    w_wc = np.maximum(c["wc_w"], 1e-4)
+    ax[2].semilogx(w_wc, c["wc_up"], ".-", ms=4, label="worst case over the box (upper bound, at each point)")
+    ax[2].semilogx(w_wc, c["wc_nom"], "--", label="nominal")
+    for key, ls, what in (("nominal_gain", ":", "nominal"), ("worst_case_gain", "-.", "worst case")):
+        if key in r["paper"]:
+            ax[2].axhline(r["paper"][key], color="k", lw=0.6, ls=ls, label=f"paper {what} {r['paper'][key]}")
     ax[2].set(xlabel="w (rad/s)", ylabel="|d -> e| (m per N)", title="thrust loop: unweighted disturbance gain")
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
-        a.legend()
+        a.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     path = out / "mu_analysis.png"
     fig.savefig(path, dpi=110)
