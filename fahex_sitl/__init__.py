@@ -36,4 +36,19 @@ def _numba_cache_dir() -> None:
         sys.modules["numba"].config.CACHE_DIR = path
 
 
+def _one_blas_thread() -> None:
+    """One BLAS thread per process, unless the user says otherwise.
+
+    Every matrix here is small (at most about 20 x 20: the design plants, the μ-analysis' N(jω), the allocation),
+    where OpenBLAS's worker threads only spin, and the design, analysis and campaign pools already run one process
+    per core: measured on 2 cores, ``fahex-sitl design`` took 17.1 s of wall time and 30.5 s of CPU with the default
+    threads, 7.0 s and 9.9 s with one (the γ's agree to 1e-9). Read by OpenBLAS (numpy's and SciPy's) and MKL when
+    they load, so it takes effect if numpy is imported after ``fahex_sitl`` (always so in the ``fahex-sitl``
+    processes and their workers); a value already set wins.
+    """
+    for var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
 _numba_cache_dir()
+_one_blas_thread()
