@@ -220,10 +220,9 @@ def cmd_design(args: argparse.Namespace) -> int:
     modes = {m: cascade_modes(v, arts, lateral_mode=m) for m in ("force_first", "paper")}
     figs = []
     if not args.no_plots:
-        from .plots.design import plot_cascade_poles, plot_poles, plot_sensitivities
+        from .plots.design import plot_design
 
-        figs = [str(plot_sensitivities(d, args.out)) for d in designs.values()]
-        figs += [str(plot_poles(designs, args.out)), str(plot_cascade_poles(modes, args.out))]
+        figs = plot_design(designs, modes, args.out)
     loops_out = {}
     for name, d in designs.items():
         r = d.record()

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..design.analysis import close_loop, damping, sensitivities
 
-__all__ = ["plot_sensitivities", "plot_poles", "plot_cascade_poles"]
+__all__ = ["plot_design", "plot_sensitivities", "plot_poles", "plot_cascade_poles"]
 
 _TITLES = {"S": "S: r → r − y (tracking)", "KS": "KS: r → u (control effort)",
            "Sd": "S_d: d → r − y (input disturbance)", "Sn": "S_n: n → r − y (measurement noise)"}
@@ -120,3 +120,31 @@ def plot_cascade_poles(modes: dict, out_dir: str | Path) -> Path:
     fig.savefig(p, dpi=110)
     plt.close(fig)
     return p
+
+
+#: what the forked figure workers draw from (set by :func:`plot_design`; a forked child inherits it)
+_FIGURE_INPUT: tuple | None = None
+
+
+def _figure(job: tuple[str, str | None]) -> str:
+    designs, modes, out = _FIGURE_INPUT
+    kind, name = job
+    if kind == "sensitivities":
+        return str(plot_sensitivities(designs[name], out))
+    return str(plot_poles(designs, out) if kind == "poles" else plot_cascade_poles(modes, out))
+
+
+def plot_design(designs: dict, modes: dict, out_dir: str | Path) -> list[str]:
+    """Every design figure (the sensitivities of each loop, the loops' poles, the cascade's poles), drawn in
+    parallel by forked workers where the process can fork (each figure is seconds of matplotlib), else in turn."""
+    global _FIGURE_INPUT
+    from ..design.pool import map_in_order, n_workers
+    from ..processes import pool_context
+
+    jobs = [("sensitivities", name) for name in designs] + [("poles", None), ("cascade_poles", None)]
+    _FIGURE_INPUT = (designs, modes, Path(out_dir))
+    try:
+        workers = n_workers(None, len(jobs)) if pool_context().get_start_method() == "fork" else 1
+        return map_in_order(_figure, jobs, workers)
+    finally:
+        _FIGURE_INPUT = None
