@@ -227,7 +227,9 @@ def test_min_decay_constraint_excludes_fixed_modes() -> None:
     P, ch = thrust_plant()
     fm = fixed_modes(P, 2, 1)
     assert fm.size == 1 and fm[0].real == pytest.approx(-0.00015 * np.pi)  # the W_e pole
-    r = hinfstruct(P, TunableSS(1, 2, 1), ch, n_starts=2, seed=0, options=SolverOptions(min_decay=2.0, max_iter=80))
+    # 4 starts: from 2, whether one ends feasible depends on rounding (with one BLAS thread neither does)
+    r = hinfstruct(P, TunableSS(1, 2, 1), ch, n_starts=4, seed=0, options=SolverOptions(min_decay=2.0, max_iter=80))
+    assert r.success
     poles = lft_lower(P, r.K, 2, 1).poles()
     free = poles[np.abs(poles - fm[0]) > 1e-6]
     assert np.max(free.real) <= -2.0 + 1e-9
