@@ -113,6 +113,8 @@ def _fly_critical(out: dict, v, arts, unc, worst, k: float, fly: bool, step) -> 
         out["flights_skipped"] = ("the destabilising parameter combination lies beyond the physical range (at 1.1 x "
                                   f"it, a parameter is {100 * low:.0f} % of its nominal value)"
                                   if worst is not None else "no destabilising combination found")
+        step("flights skipped (beyond the physical range)")   # the bar counted them: it ends full
+        step("flights skipped (beyond the physical range)")
 
 
 def run_analysis(vehicle=None, artifacts=None, *, k: float = 0.2, draws: int = 2000, seed: int = 0,
@@ -241,15 +243,15 @@ def plot_analysis(r: dict, out: Path) -> list[Path]:
     ax[1].set(xlabel="|s| on the sector boundary", ylabel="mu",
               title=f"modal (Re<-0.6, zeta>0.55), margin {r['modal_margin']:.3f}")
     w_wc = np.maximum(c["wc_w"], 1e-4)
-    ax[2].semilogx(w_wc, c["wc_up"], ".-", ms=4, label="worst case over the box (upper bound, at each point)")
+    ax[2].semilogx(w_wc, c["wc_up"], ".-", ms=4, label="worst case over the box (upper bound)")
     ax[2].semilogx(w_wc, c["wc_nom"], "--", label="nominal")
     for key, ls, what in (("nominal_gain", ":", "nominal"), ("worst_case_gain", "-.", "worst case")):
         if key in r["paper"]:
             ax[2].axhline(r["paper"][key], color="k", lw=0.6, ls=ls, label=f"paper {what} {r['paper'][key]}")
     ax[2].set(xlabel="w (rad/s)", ylabel="|d -> e| (m per N)", title="thrust loop: unweighted disturbance gain")
-    for a in ax:
+    for a, where in zip(ax, ("upper left", "upper left", "center left")):   # where no curve runs
         a.grid(True, which="both", alpha=0.3)
-        a.legend(loc="upper left", fontsize=8)
+        a.legend(loc=where, fontsize=8)
     fig.tight_layout()
     path = out / "mu_analysis.png"
     fig.savefig(path, dpi=110)
