@@ -82,12 +82,13 @@ def plot_poles(designs: dict, out_dir: str | Path) -> Path:
         ax.axvline(-0.65, color="g", lw=0.8, label="Re = −0.65")
         ax.fill_betweenx([-lim, lim], -0.65, 0.5, color="r", alpha=0.06, lw=0)
         ax.set_xlim(-lim, 0.5)
-        ax.set_ylim(-lim / 2, lim / 2)
+        im = max(lim / 2, 1.15 * float(np.abs(np.r_[d.poles.imag, d.poles_full.imag]).max(initial=0.0)))
+        ax.set_ylim(-im, im)        # every pole inside the frame, none on its edge
         ax.set_title(f"{name}: min ζ = {damping(d.poles).min():.2f}", fontsize=9)
         ax.grid(True, alpha=0.3)
         ax.set_xlabel("Re (1/s)")
         ax.set_ylabel("Im (rad/s)")
-    np.atleast_1d(axes)[0].legend(fontsize=7, loc="lower left")
+    np.atleast_1d(axes)[0].legend(fontsize=7, loc="center left")
     fig.suptitle("closed-loop poles on the design plants (no motors); spec: left of Re = −0.65 and inside the "
                  "ζ = 0.7 lines (shaded: Re > −0.65)", fontsize=10)
     fig.tight_layout()
