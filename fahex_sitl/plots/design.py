@@ -88,10 +88,11 @@ def plot_poles(designs: dict, out_dir: str | Path) -> Path:
         ax.grid(True, alpha=0.3)
         ax.set_xlabel("Re (1/s)")
         ax.set_ylabel("Im (rad/s)")
-    np.atleast_1d(axes)[0].legend(fontsize=7, loc="center left")
+    handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="lower center", ncol=len(labels))    # below the plots: no pole hidden
     fig.suptitle("closed-loop poles on the design plants (no motors); spec: left of Re = −0.65 and inside the "
                  "ζ = 0.7 lines (shaded: Re > −0.65)", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     p = out / "loop_poles.png"
     fig.savefig(p, dpi=110)
     plt.close(fig)
