@@ -18,7 +18,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def gcs(tmp_path_factory):
     warm_numba_cache()
-    with Sitl(speedup=10.0, workdir=tmp_path_factory.mktemp("gcs")) as v:
+    with Sitl(speedup=10.0, sysid=1, workdir=tmp_path_factory.mktemp("gcs")) as v:   # not the next of this process
         g = Gcs(v.connect(), keepalive_s=1.0)
         yield g
         g.close()
