@@ -144,12 +144,11 @@ def fahex_cli(args, *, cwd=None, env=None, timeout: float = 300.0):
     import subprocess
     import sys
 
-    from fahex_sitl.testing.launcher import default_launcher, fork_enabled
+    from fahex_sitl.testing.launcher import launcher_for
 
     args = [str(a) for a in args]
-    if fork_enabled():
-        launcher = default_launcher()
-        if launcher.compatible(dict(os.environ if env is None else env)):
-            return launcher.run(["fahex-sitl", *args], cwd=cwd, env=env, timeout=timeout)
+    launcher = launcher_for(env)
+    if launcher is not None:
+        return launcher.run(["fahex-sitl", *args], cwd=cwd, env=env, timeout=timeout)
     return subprocess.run([sys.executable, "-m", "fahex_sitl.cli", *args], capture_output=True, text=True, cwd=cwd,
                           env=env, timeout=timeout)

@@ -14,8 +14,7 @@ import sys
 
 import pytest
 
-from fahex_sitl.testing.launcher import default_launcher, fork_enabled
-from sitl_helpers import MISSIONS, ROOT
+from sitl_helpers import MISSIONS, ROOT, fahex_cli
 
 CLI = ["fahex-sitl"]
 TOOLS = ROOT / "tools"
@@ -23,10 +22,8 @@ TOOLS = ROOT / "tools"
 
 def run(cmd, timeout=300, cwd=None):
     """``cmd`` (``fahex-sitl ...`` through the launcher, anything else as a fresh process) with its output."""
-    if cmd[0] == "fahex-sitl" and fork_enabled():
-        return default_launcher().run(cmd, cwd=cwd, timeout=timeout)
     if cmd[0] == "fahex-sitl":
-        cmd = [sys.executable, "-m", "fahex_sitl.cli", *cmd[1:]]
+        return fahex_cli(cmd[1:], cwd=cwd, timeout=timeout)
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=cwd)
 
 

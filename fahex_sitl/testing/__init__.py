@@ -44,7 +44,7 @@ from typing import Any, Mapping
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from .launcher import LaunchedProcess, default_launcher, fork_enabled  # noqa: E402 - after MAVLINK20
+from .launcher import LaunchedProcess, fork_enabled, launcher_for  # noqa: E402 - after MAVLINK20
 
 __all__ = ["Sitl", "SitlError", "free_udp_port", "sitl_command"]
 
@@ -228,8 +228,8 @@ class Sitl:
         if self.proc is not None:
             return self
         streams = dict(stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        launcher = default_launcher() if self.fork else None
-        if launcher is not None and launcher.compatible(dict(os.environ)):
+        launcher = launcher_for() if self.fork else None
+        if launcher is not None:
             self.proc = launcher.popen(["fahex-sitl", *self._cli_args], **streams)
         else:
             self.proc = subprocess.Popen(self.args, **streams)

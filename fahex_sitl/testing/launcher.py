@@ -38,7 +38,7 @@ import time
 import traceback
 from typing import IO, Sequence
 
-__all__ = ["Launcher", "LaunchedProcess", "default_launcher", "fork_enabled"]
+__all__ = ["Launcher", "LaunchedProcess", "default_launcher", "fork_enabled", "launcher_for"]
 
 _MAX_MESSAGE = 1 << 20
 #: environment variables read when modules are imported: a child forked from a launcher started with other values
@@ -267,6 +267,15 @@ def default_launcher() -> Launcher:
             _DEFAULT = Launcher()
             atexit.register(_DEFAULT.close)
         return _DEFAULT
+
+
+def launcher_for(env: dict[str, str] | None = None) -> Launcher | None:
+    """This process's launcher if a child forked from it would be what a fresh ``fahex-sitl`` process with ``env``
+    (default: this process's environment) would be; None where a fresh process is needed."""
+    if not fork_enabled():
+        return None
+    launcher = default_launcher()
+    return launcher if launcher.compatible(dict(os.environ if env is None else env)) else None
 
 
 # ---- the launcher's side ----------------------------------------------------------------------------------------------
