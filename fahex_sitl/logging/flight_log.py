@@ -120,6 +120,17 @@ _C_PAY_ON, _C_CABLE_LEN, _C_CABLE_Q, _C_TENSION = _C_GPS_FAILED + 1, _C_GPS_FAIL
     _C_GPS_FAILED + 6
 _N_COLUMNS = _C_TENSION + 1
 _NO_CABLE = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # pay_on, length, direction (3), tension
+#: periodic topics that are (timestamp, timestamp_sample, one vector of the sample row): (first column, width)
+_STAMPED_VECTORS = {"vehicle_attitude": (_C_Q, 4), "vehicle_angular_velocity": (_C_OMEGA, 3),
+                    "vehicle_thrust_setpoint": (_C_FORCE, 3), "vehicle_torque_setpoint": (_C_TORQUE, 3)}
+
+
+def _stamped_vector(first: int, width: int):
+    """The columns of a :data:`_STAMPED_VECTORS` topic from a block of sample rows."""
+    def columns(a):
+        ts = a[:, _C_TS]
+        return [ts, ts, a[:, first:first + width]]
+    return columns
 
 
 def log_path_for(log_dir: Path, unix_s: float) -> Path:
@@ -228,7 +239,9 @@ class FlightLogger:
         self._periodic, self._on_change, self._rows, self._changed = [], [], [], []
         for k, (name, (interval, _fields)) in enumerate(TOPICS.items()):
             if interval > 0.0:
-                self._periodic.append([-math.inf, interval, getattr(self, "_c_" + name), self._topics[name], k])
+                columns = (_stamped_vector(*_STAMPED_VECTORS[name]) if name in _STAMPED_VECTORS
+                           else getattr(self, "_c_" + name))
+                self._periodic.append([-math.inf, interval, columns, self._topics[name], k])
             else:
                 self._on_change.append([-math.inf, None, self._topics[name], k])
         f_max = self.ap.loop.vehicle.f_max
@@ -359,14 +372,6 @@ class FlightLogger:
             self._w.write_raw(_interleave(b"".join(blobs), np.concatenate(keys), np.concatenate(sizes)))
 
     # the periodic topics' columns, from a block of sample rows ``a`` (field order of TOPICS)
-    def _c_vehicle_attitude(self, a):
-        ts = a[:, _C_TS]
-        return [ts, ts, a[:, _C_Q:_C_Q + 4]]
-
-    def _c_vehicle_angular_velocity(self, a):
-        ts = a[:, _C_TS]
-        return [ts, ts, a[:, _C_OMEGA:_C_OMEGA + 3]]
-
     def _c_vehicle_attitude_setpoint(self, a):
         q = np.array([euler_to_quat(r[_C_ATT_REF], r[_C_ATT_REF + 1], r[_C_REF_YAW]) for r in a.tolist()])
         return [a[:, _C_TS], q, a[:, _C_FORCE:_C_FORCE + 3] * self._k_body, 0.0]
@@ -406,14 +411,6 @@ class FlightLogger:
         armed = a[:, _C_ARMED:_C_ARMED + 1] > 0.5
         pwm = np.where(armed, 1000.0 + np.clip(a[:, _C_SPEED:_C_SPEED + 6] * self._k_pwm, 0.0, 1000.0), 900.0)
         return [a[:, _C_TS], 6, np.hstack([pwm, np.zeros((len(a), 10))])]
-
-    def _c_vehicle_thrust_setpoint(self, a):
-        ts = a[:, _C_TS]
-        return [ts, ts, a[:, _C_FORCE:_C_FORCE + 3]]
-
-    def _c_vehicle_torque_setpoint(self, a):
-        ts = a[:, _C_TS]
-        return [ts, ts, a[:, _C_TORQUE:_C_TORQUE + 3]]
 
     def _c_battery_status(self, a):
         return [a[:, _C_TS], *a[:, _C_BATT:_C_BATT + 4].T, True]
