@@ -473,7 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--soak", type=positive_float, nargs="?", const=1.0, default=None, metavar="HOURS",
                    help="soak run instead: HOURS simulated hours of looping missions as fast as possible (default 1)")
     p.set_defaults(func=cmd_bench)
-    from .sitl.run_args import add_run_parser
+    from .sitl.process.run_args import add_run_parser
 
     add_run_parser(sub)
     return parser

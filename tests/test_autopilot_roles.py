@@ -20,9 +20,9 @@ from fahex_sitl.model.vehicle import default_vehicle
 from fahex_sitl.sitl import autopilot
 from fahex_sitl.sitl.autopilot import failsafe as FS
 from fahex_sitl.sitl.autopilot.offboard import PositionSetpoint
-from fahex_sitl.sitl.geo import LocalFrame
-from fahex_sitl.sitl.offboard_messages import decode_position_target
-from fahex_sitl.sitl.params import build_param_store
+from fahex_sitl.sitl.autopilot.geo import LocalFrame
+from fahex_sitl.sitl.vehicle.offboard_messages import decode_position_target
+from fahex_sitl.sitl.vehicle.params import build_param_store
 
 
 IGN_POS, IGN_VEL, IGN_ACC, IGN_YAW, IGN_YAW_RATE = 7, 56, 448, 1024, 2048

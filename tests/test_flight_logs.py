@@ -16,8 +16,8 @@ from fahex_sitl.logging.ulog import ULogWriter
 from fahex_sitl.mavlink.log_server import LOG_DATA_LEN, LogServer, list_logs
 from fahex_sitl.model.vehicle import default_vehicle
 from fahex_sitl.sim import ClosedLoop
-from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame
-from fahex_sitl.sitl.params import build_param_store
+from fahex_sitl.sitl.autopilot.geo import DEFAULT_HOME, LocalFrame
+from fahex_sitl.sitl.vehicle.params import build_param_store
 from fahex_sitl.sitl.autopilot import Autopilot
 from sitl_helpers import test_controllers
 
@@ -273,9 +273,9 @@ def test_the_vehicle_serves_logs_and_ftp_on_the_link_asked(flown):
     from fahex_sitl.mavlink.ftp_server import OP
     from fahex_sitl.mission.files import parse_plan
     from fahex_sitl.mission.items import Mission, MissionItem
-    from fahex_sitl.sitl.clock import BootClock
-    from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
-    from fahex_sitl.sitl.stack import file_services
+    from fahex_sitl.sitl.vehicle.clock import BootClock
+    from fahex_sitl.sitl.vehicle.mavlink_vehicle import MavlinkVehicle
+    from fahex_sitl.sitl.process.stack import file_services
 
     v, first, *_ = flown
     wall = [100.0]
@@ -362,8 +362,8 @@ def test_a_log_that_cannot_be_written_stops_logging_not_the_vehicle(tmp_path):
 def test_the_log_is_complete_before_the_disarm_is_sent(tmp_path):
     """The daemon hands the logger what it is about to send: the disarm's messages go into the log and the log is
     closed (its size final) before any client hears of the disarm and asks for the list."""
-    from fahex_sitl.sitl.clock import BootClock
-    from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
+    from fahex_sitl.sitl.vehicle.clock import BootClock
+    from fahex_sitl.sitl.vehicle.mavlink_vehicle import MavlinkVehicle
 
     v = _Vehicle(tmp_path)
     mav = MavlinkVehicle(v.ap, v.params, BootClock(source=lambda: v.wall), sysid=1)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fahex_sitl.control import layout as CL
-from fahex_sitl.sitl import attitude_offboard as AO
+from fahex_sitl.sitl.vehicle import attitude_offboard as AO
 from fahex_sitl.sitl.autopilot.manual import expo_deadzone
 from test_sitl_protocol import Bench, FlightMode, M, of_type
 

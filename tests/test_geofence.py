@@ -13,8 +13,8 @@ import pytest
 from test_sitl_protocol import Bench, HOME  # noqa: E402  (autopilot + MAVLink vehicle, fake wall clock)
 
 from fahex_sitl.mission.items import MissionItem
-from fahex_sitl.sitl.geo import LocalFrame
-from fahex_sitl.sitl.geofence import Geofence, point_in_polygon
+from fahex_sitl.sitl.autopilot.geo import LocalFrame
+from fahex_sitl.sitl.autopilot.geofence import Geofence, point_in_polygon
 from fahex_sitl.sitl.autopilot import FlightMode
 
 M = pytest.importorskip("pymavlink.dialects.v20.common")

@@ -1,4 +1,4 @@
-"""Link faults: the SITL behind the lossy relay (:mod:`fahex_sitl.sitl.lossy_relay`).
+"""Link faults: the SITL behind the lossy relay (:mod:`fahex_sitl.testing.lossy_relay`).
 
 Through 20 % loss in bursts (mean 3 datagrams), 5 % duplication, 5 % reordering and 20–30 ms delay in both
 directions, with a QGC-like retrying client (``tests/gcs_retry.py``):
@@ -24,7 +24,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as C
 
 from fahex_sitl.mission.items import Mission, MissionItem
-from fahex_sitl.sitl.lossy_relay import Impairment, LossyRelay
+from fahex_sitl.testing.lossy_relay import Impairment, LossyRelay
 from gcs_retry import RetryingGcs
 from sitl_helpers import Sitl, connect, free_udp_port, mavlink, wait_heartbeat, wait_msg, warm_numba_cache
 

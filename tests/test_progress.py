@@ -60,7 +60,7 @@ def test_monte_carlo_progress_on_a_terminal_only():
 def test_run_knows_when_it_will_compile(tmp_path, monkeypatch):
     """``fahex-sitl run`` announces "compiling the flight code, once: ~N s" only on an empty numba cache, with the
     last measured compile time as N."""
-    from fahex_sitl.sitl.stack import compile_outlook as _compile_outlook
+    from fahex_sitl.sitl.process.stack import compile_outlook as _compile_outlook
 
     cache = tmp_path / "numba" / "0123"
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))

@@ -11,7 +11,7 @@ import pytest
 from pymavlink import mavutil
 
 from fahex_sitl.mavlink.signing import SignatureVerifier, signing_timestamp
-from fahex_sitl.sitl.links import LinkConfig, UdpLink
+from fahex_sitl.sitl.process.links import LinkConfig, UdpLink
 from sitl_helpers import Sitl, connect, free_udp_port, mavlink, wait_heartbeat, warm_numba_cache
 
 KEY = hashlib.sha256(b"fahex signing faults").digest()

@@ -20,7 +20,7 @@ from fahex_sitl.scenarios.spec import CascadeSettings, Rates, load_scenario
 from fahex_sitl.sim import ClosedLoop, EngineOptions
 from fahex_sitl.sim import layout as S
 from fahex_sitl.sim.ports import AllocationPorts
-from fahex_sitl.sitl.params import build_param_store
+from fahex_sitl.sitl.vehicle.params import build_param_store
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 V = default_vehicle()

@@ -19,10 +19,10 @@ from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from fahex_sitl.control import layout as CL  # noqa: E402
 from fahex_sitl.mission.items import Mission, MissionItem  # noqa: E402
-from fahex_sitl.sitl.clock import BootClock, Pacer, chunk_ticks  # noqa: E402
-from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame, parse_home  # noqa: E402
-from fahex_sitl.sitl.mavlink_vehicle import CAPABILITIES, FLIGHT_SW_VERSION  # noqa: E402
-from fahex_sitl.sitl.stack import build_stack  # noqa: E402
+from fahex_sitl.sitl.vehicle.clock import BootClock, Pacer, chunk_ticks  # noqa: E402
+from fahex_sitl.sitl.autopilot.geo import DEFAULT_HOME, LocalFrame, parse_home  # noqa: E402
+from fahex_sitl.sitl.vehicle.mavlink_vehicle import CAPABILITIES, FLIGHT_SW_VERSION  # noqa: E402
+from fahex_sitl.sitl.process.stack import build_stack  # noqa: E402
 from fahex_sitl.sitl.autopilot import (  # noqa: E402
     FlightMode, mode_from_custom_mode, px4_custom_mode,
 )
@@ -580,8 +580,8 @@ def test_gcs_link_loss_failsafe_is_off_by_default_and_triggers_when_enabled():
 def test_run_command_line_ports_instance_home_and_errors(tmp_path):
     from fahex_sitl.cli import build_parser, main
     from fahex_sitl.config import ConfigError
-    from fahex_sitl.sitl.daemon import SitlDaemon
-    from fahex_sitl.sitl.run_args import config_from_args
+    from fahex_sitl.sitl.process.daemon import SitlDaemon
+    from fahex_sitl.sitl.process.run_args import config_from_args
 
     p = build_parser()
     cfg = config_from_args(p.parse_args(["run", "--instance", "3", "--home=-35.363261,149.165230,584,90",

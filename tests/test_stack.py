@@ -14,11 +14,11 @@ from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from fahex_sitl.config import ConfigError  # noqa: E402
 from fahex_sitl.model import layout as L  # noqa: E402
-from fahex_sitl.sitl.clock import BootClock  # noqa: E402
-from fahex_sitl.sitl.geo import parse_home  # noqa: E402
-from fahex_sitl.sitl.links import LinkConfig, open_links  # noqa: E402
-from fahex_sitl.sitl.stack import build_stack  # noqa: E402
-from fahex_sitl.sitl.tlog import Tlogs, packet_key  # noqa: E402
+from fahex_sitl.sitl.vehicle.clock import BootClock  # noqa: E402
+from fahex_sitl.sitl.autopilot.geo import parse_home  # noqa: E402
+from fahex_sitl.sitl.process.links import LinkConfig, open_links  # noqa: E402
+from fahex_sitl.sitl.process.stack import build_stack  # noqa: E402
+from fahex_sitl.sitl.process.tlog import Tlogs, packet_key  # noqa: E402
 
 from sitl_helpers import MISSIONS  # noqa: E402
 

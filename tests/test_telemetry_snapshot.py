@@ -1,4 +1,4 @@
-"""Telemetry as pure encoders of a frozen snapshot (:mod:`fahex_sitl.sitl.telemetry`): a snapshot cannot be changed,
+"""Telemetry as pure encoders of a frozen snapshot (:mod:`fahex_sitl.sitl.vehicle.telemetry`): a snapshot cannot be changed,
 an encoder gives the same bytes for the same snapshot however the vehicle flew on, the streamed messages are the
 encoders of the snapshot of their step, and one snapshot is built per step with a message due (none otherwise),
 shared by every link. One in-process vehicle (the protocol bench) serves every check."""
@@ -9,8 +9,8 @@ import dataclasses
 
 import pytest
 
-from fahex_sitl.sitl.telemetry import ENCODERS, VehicleSnapshot
-from fahex_sitl.sitl.telemetry_streams import STREAM_ENCODERS
+from fahex_sitl.sitl.vehicle.telemetry import ENCODERS, VehicleSnapshot
+from fahex_sitl.sitl.vehicle.telemetry_streams import STREAM_ENCODERS
 
 from test_sitl_protocol import Bench, M, of_type
 

@@ -100,7 +100,7 @@ def test_picked_client_ports_are_outside_the_kernels_ephemeral_range():
 def test_a_vehicle_link_never_binds_a_port_another_of_its_links_sends_to():
     # Half the kernel's ephemeral ports are declared destinations: a port-0 bind lands on one about every other
     # time, and the link must give it back and take another. 40 links: a miss without the check has p = 2^-40.
-    from fahex_sitl.sitl.links import LinkConfig, UdpLink
+    from fahex_sitl.sitl.process.links import LinkConfig, UdpLink
     from fahex_sitl.testing import _ephemeral_ports
 
     lo, hi = _ephemeral_ports()

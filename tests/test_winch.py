@@ -8,7 +8,7 @@ import math
 import pytest
 
 from fahex_sitl.model import layout as L
-from fahex_sitl.sitl.winch import FLAG, RATE_MAX_M_S
+from fahex_sitl.sitl.vehicle.winch import FLAG, RATE_MAX_M_S
 from test_sitl_protocol import Bench, M, of_type
 
 

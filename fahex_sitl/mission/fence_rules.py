@@ -12,7 +12,7 @@ stores a fence item when
   ``MAV_MISSION_ERROR`` (PX4's "Fence: too few vertices").
 
 Nothing else is checked: a circle of any radius is stored — zero included, which MAVSDK sends — as are the
-altitude and the position fields. Which stored zones the breach test uses is :mod:`fahex_sitl.sitl.geofence`'s
+altitude and the position fields. Which stored zones the breach test uses is :mod:`fahex_sitl.sitl.autopilot.geofence`'s
 business (a circle of radius 0 contains no point, as in PX4's ``Geofence::insideCircle``).
 """
 

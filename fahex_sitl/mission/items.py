@@ -80,7 +80,7 @@ SUPPORTED_COMMANDS = frozenset({
     _C.MAV_CMD_NAV_RETURN_TO_LAUNCH, _C.MAV_CMD_NAV_LAND, _C.MAV_CMD_NAV_TAKEOFF, _C.MAV_CMD_NAV_DELAY,
     _C.MAV_CMD_DO_JUMP, _C.MAV_CMD_DO_CHANGE_SPEED, _C.MAV_CMD_DO_SET_HOME,
 })
-#: Geofence plan commands (the FENCE plan, enforced by :mod:`fahex_sitl.sitl.geofence`).
+#: Geofence plan commands (the FENCE plan, enforced by :mod:`fahex_sitl.sitl.autopilot.geofence`).
 FENCE_COMMANDS = frozenset({
     _C.MAV_CMD_NAV_FENCE_RETURN_POINT, _C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     _C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION, _C.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,

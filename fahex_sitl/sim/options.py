@@ -7,7 +7,7 @@ Who owns which default:
 - the allocation's weights are :mod:`fahex_sitl.allocation.defaults`'.
 
 The scenario files (:class:`fahex_sitl.scenarios.spec.CascadeSettings`) and the SITL's parameter table
-(:func:`fahex_sitl.sitl.params.build_param_store`) read them from here. This module loads no compiled code.
+(:func:`fahex_sitl.sitl.vehicle.params.build_param_store`) read them from here. This module loads no compiled code.
 """
 
 from __future__ import annotations

@@ -287,8 +287,8 @@ def _warm_up() -> None:
     from pymavlink import mavutil  # noqa: F401
 
     from .. import cli  # noqa: F401
-    from ..sitl import daemon  # noqa: F401
-    from ..sitl.stack import build_stack
+    from ..sitl.process import daemon  # noqa: F401
+    from ..sitl.process.stack import build_stack
 
     with tempfile.TemporaryDirectory(prefix="fahex_launcher_") as tmp:
         for payload in (False, True):       # the flight logger, and the payload's kernels

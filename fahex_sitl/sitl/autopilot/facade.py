@@ -24,8 +24,8 @@ from ...mission.items import Mission
 from ...model import layout as L
 from ...model.battery import Battery
 from ...model.rotation import quat_to_euler
-from .. import attitude_offboard as AO
-from ..geo import LocalFrame
+from ..vehicle import attitude_offboard as AO
+from .geo import LocalFrame
 from . import failsafe as FS, guided
 from .commander import Commander
 from .events import OK, EventLog, Verdict, VehicleState, denied, rejected
@@ -48,7 +48,7 @@ class Autopilot:
     Parameters
     ----------
     loop : the closed loop to drive (must be at rest on the ground at the start).
-    params : parameter store (:func:`fahex_sitl.sitl.params.build_param_store`); read at every update.
+    params : parameter store (:func:`fahex_sitl.sitl.vehicle.params.build_param_store`); read at every update.
     frame : local tangent plane at the start position (the NED origin).
     """
 
@@ -213,15 +213,15 @@ class Autopilot:
         self.offboard.position(wall, sp)
 
     def offboard_attitude(self, wall: float, tgt: AO.AttitudeTarget) -> None:
-        """A typed attitude target (:func:`fahex_sitl.sitl.attitude_offboard.parse` reads SET_ATTITUDE_TARGET)."""
+        """A typed attitude target (:func:`fahex_sitl.sitl.vehicle.attitude_offboard.parse` reads SET_ATTITUDE_TARGET)."""
         self.offboard.attitude(wall, tgt)
 
     def position_target(self, wall: float, frame: int, type_mask: int, pos, vel, yaw: float,
                         yaw_rate: float) -> bool:
         """SET_POSITION_TARGET_LOCAL_NED (pos in m) or, already converted to local NED, _GLOBAL_INT, as the MAVLink
-        side passes it: decoded by :func:`fahex_sitl.sitl.offboard_messages.decode_position_target`. Returns False
+        side passes it: decoded by :func:`fahex_sitl.sitl.vehicle.offboard_messages.decode_position_target`. Returns False
         if the setpoint is dropped (frame not supported, a used field not finite)."""
-        from ..offboard_messages import decode_position_target
+        from ..vehicle.offboard_messages import decode_position_target
         sp = decode_position_target(frame, type_mask, pos, vel, yaw, yaw_rate, here=self.state.pos_ned,
                                     heading=self.state.yaw)
         if sp is None:
@@ -231,7 +231,7 @@ class Autopilot:
 
     def attitude_target(self, wall: float, type_mask: int, q, body_yaw_rate: float, thrust: float = math.nan,
                         body_rates=(math.nan, math.nan), thrust_body=None) -> bool:
-        """SET_ATTITUDE_TARGET as the MAVLink side passes it, decoded by :func:`fahex_sitl.sitl.attitude_offboard.parse`
+        """SET_ATTITUDE_TARGET as the MAVLink side passes it, decoded by :func:`fahex_sitl.sitl.vehicle.attitude_offboard.parse`
         (attitude or body rates, collective or 3D body thrust). Returns False when the target is invalid (dropped)."""
         tilt = math.radians(float(self.params["MPC_TILTMAX_AIR"]))
         tgt = AO.parse(type_mask, q, body_rates, body_yaw_rate, thrust, thrust_body, tilt, self.offboard.att)

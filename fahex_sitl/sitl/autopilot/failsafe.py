@@ -4,7 +4,7 @@ it (:meth:`~.commander.Commander.apply`).
 GCS link loss (docs/mavlink.md)
     Off by default (``NAV_DLL_ACT`` 0). With 1/2/3, once a GCS heartbeat has been seen, losing them for
     ``COM_DL_LOSS_T`` s (wall) while flying switches to Hold/Return/Land, once per loss, with a STATUSTEXT.
-Geofence (:mod:`fahex_sitl.sitl.geofence`)
+Geofence (:mod:`fahex_sitl.sitl.autopilot.geofence`)
     The accepted FENCE plan plus ``GF_MAX_HOR_DIST``/``GF_MAX_VER_DIST`` (from home; 0 off) are checked at every
     update (not predictive: the position, not the braking point). ``breach`` is the reason while breached (SYS_STATUS
     clears the GEOFENCE health bit). Armed and airborne, a new breach says "Geofence breach: <reason>" once and takes
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink
 
 from ...mavlink.px4_modes import FlightMode
-from ..geofence import Geofence
+from .geofence import Geofence
 
 __all__ = ["FailsafeAction", "LinkLossMonitor", "GeofenceMonitor", "BatteryMonitor", "rotor_failure", "gps_loss"]
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from ...mavlink.px4_modes import FlightMode
-from ..geo import GeoPoint
+from .geo import GeoPoint
 from .events import OK, HomeChanged, Verdict, denied, rejected
 
 __all__ = ["Home", "reposition", "change_speed"]

@@ -31,7 +31,7 @@ import math
 from pymavlink.dialects.v20 import common as mavlink
 
 from ...mavlink.px4_modes import MANUAL_MODES, FlightMode
-from .. import attitude_offboard as AO
+from ..vehicle import attitude_offboard as AO
 from .failsafe import FailsafeAction
 from .task import FlightTask
 

@@ -1,9 +1,9 @@
 """Offboard (PX4 OFFBOARD): follow typed position/velocity setpoints and attitude targets.
 
 A :class:`PositionSetpoint` is already in absolute local NED (the MAVLink side resolves the frame and the
-``type_mask``, :mod:`fahex_sitl.sitl.offboard_messages`): per axis group position, else velocity, else hold.
+``type_mask``, :mod:`fahex_sitl.sitl.vehicle.offboard_messages`): per axis group position, else velocity, else hold.
 Accelerations are ignored (the cascade takes no acceleration feed-forward). An
-:class:`~fahex_sitl.sitl.attitude_offboard.AttitudeTarget` (attitude or body rates with collective or body thrust;
+:class:`~fahex_sitl.sitl.vehicle.attitude_offboard.AttitudeTarget` (attitude or body rates with collective or body thrust;
 without thrust, roll and pitch are held **independently of position**: fully actuated, the position loop keeps
 working with lateral force) lapses after COM_OF_LOSS_T without a new one. Entry is DENIED unless setpoints are
 arriving (one within :data:`SETPOINT_FRESH_S`); without any for COM_OF_LOSS_T the vehicle goes to Hold.
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink
 
 from ...mavlink.px4_modes import FlightMode
-from ..attitude_offboard import AttitudeTarget, integrate_rates, max_thrust
+from ..vehicle.attitude_offboard import AttitudeTarget, integrate_rates, max_thrust
 from .events import denied
 from .task import FlightTask
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.rotation import quat_to_euler
+from ...model.rotation import quat_to_euler
 
 __all__ = ["AttitudeTarget", "NOTHING", "parse", "thrust_body_of", "integrate_rates", "max_thrust", "hover_thrust",
            "TM_IGNORE_ROLL_RATE", "TM_IGNORE_PITCH_RATE", "TM_IGNORE_YAW_RATE", "TM_THRUST_BODY",

@@ -1,6 +1,6 @@
 """The vehicle's MAVLink side as a state machine: messages and the current wall time in, messages to send out.
 
-:class:`MavlinkVehicle` owns no socket (:mod:`fahex_sitl.sitl.daemon` owns them). It presents an
+:class:`MavlinkVehicle` owns no socket (:mod:`fahex_sitl.sitl.process.daemon` owns them). It presents an
 :class:`~fahex_sitl.sitl.autopilot.Autopilot` as a PX4 hexarotor (docs/mavlink.md, docs/vehicle.md §5): sysid N,
 compid 1, ``MAV_AUTOPILOT_PX4``, ``MAV_TYPE_HEXAROTOR``, PX4 custom modes, PX4 mission semantics, bytewise parameters.
 It routes; the rooms it routes to are:
@@ -23,11 +23,11 @@ Links
     MISSION_ITEM_REACHED, PARAM_VALUE changes) go everywhere. An extra HEARTBEAT goes out at once on every mode or
     arming change.
 Winch
-    With a :class:`~fahex_sitl.sitl.winch.Winch` (``--payload``), commands addressed to compid 169 go to it and are
+    With a :class:`~fahex_sitl.sitl.vehicle.winch.Winch` (``--payload``), commands addressed to compid 169 go to it and are
     answered from 169; its HEARTBEAT and WINCH_STATUS go out from 169 (docs/mavlink.md, "Winch").
 Telemetry
     Per-link intervals (defaults :data:`DEFAULT_RATES_HZ`, plus the streams of
-    :mod:`~fahex_sitl.sitl.telemetry_streams`, off until asked for), changed by SET_MESSAGE_INTERVAL (−1 off,
+    :mod:`~fahex_sitl.sitl.vehicle.telemetry_streams`, off until asked for), changed by SET_MESSAGE_INTERVAL (−1 off,
     0 default) and by the legacy REQUEST_DATA_STREAM. The snapshot is built once per step in which a message is due,
     and shared by every link. A non-finite state (a diverged loop) skips the message it breaks, never crashes.
 Other
@@ -45,12 +45,12 @@ from typing import Any, Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..mavlink.command_server import DUPLICATE_WINDOW_S, CommandServer, Out
-from ..mavlink.mission_server import MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED, MissionServer, statustext_msg
-from ..mavlink.param_server import ParamServer, ParamStore
-from ..mavlink.stream_schedule import TelemetryScheduler
-from ..mission.items import Mission
-from . import flight_mode_link, message_handlers
+from ...mavlink.command_server import DUPLICATE_WINDOW_S, CommandServer, Out
+from ...mavlink.mission_server import MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED, MissionServer, statustext_msg
+from ...mavlink.param_server import ParamServer, ParamStore
+from ...mavlink.stream_schedule import TelemetryScheduler
+from ...mission.items import Mission
+from . import connection as message_handlers, flight_mode_link
 from .clock import BootClock
 from .commands import command_table
 from .failure_policy import FailurePolicy
@@ -58,7 +58,7 @@ from .file_services import MESSAGES as FILE_MESSAGES
 from .telemetry import DATA_STREAM_GROUPS, DEFAULT_RATES_HZ, ENCODERS, SnapshotBuilder, VehicleSnapshot
 from .telemetry_streams import ON_REQUEST_RATES_HZ, STREAM_ENCODERS
 from .winch import STATUS_RATE_HZ as WINCH_STATUS_HZ, WINCH_COMPID, Winch
-from .autopilot import (
+from ..autopilot import (
     ArmedChanged, Autopilot, CurrentItem, Event, FlightMode, HomeChanged, ItemReached, LandedChanged, ModeChanged,
     StatusText,
 )

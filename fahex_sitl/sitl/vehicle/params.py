@@ -25,10 +25,10 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-from ..mavlink.param_server import INT32, REAL32, ParamStore
-from ..model.geometry import effectiveness_matrix
-from ..model.vehicle import LimitsConfig, VehicleConfig
-from ..sim.options import EngineOptions
+from ...mavlink.param_server import INT32, REAL32, ParamStore
+from ...model.geometry import effectiveness_matrix
+from ...model.vehicle import LimitsConfig, VehicleConfig
+from ...sim.options import EngineOptions
 
 __all__ = ["build_param_store", "CONTROLLER_SOURCES"]
 
@@ -182,7 +182,7 @@ def _declare_flight(d: Callable, c: _Inputs) -> None:
 
 def _declare_failsafes_sim(d: Callable, c: _Inputs) -> None:
     """Declare geofence, offboard and data-link failsafes, and the simulation knobs."""
-    # ---- geofence (fence plan = MAV_MISSION_TYPE_FENCE; see fahex_sitl.sitl.geofence)
+    # ---- geofence (fence plan = MAV_MISSION_TYPE_FENCE; see fahex_sitl.sitl.autopilot.geofence)
     d("GF_ACTION", INT32, 2, min=0, max=5,
       description="geofence breach action: 0 none, 1 warning, 2 Hold, 3 Return, 4 Terminate, 5 Land (PX4 default 2)")
     d("GF_MAX_HOR_DIST", REAL32, 0.0, min=0.0, max=10000.0, unit="m",

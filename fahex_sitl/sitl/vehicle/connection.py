@@ -1,6 +1,6 @@
 """The vehicle's handlers of the messages that are neither commands, parameters nor mission items
 (docs/mavlink.md): a ground station's HEARTBEAT, SET_MODE, the offboard setpoints, REQUEST_DATA_STREAM, TIMESYNC,
-PING and the FTP fallback. :func:`table` binds them to a :class:`~fahex_sitl.sitl.mavlink_vehicle.MavlinkVehicle`.
+PING and the FTP fallback. :func:`table` binds them to a :class:`~fahex_sitl.sitl.vehicle.mavlink_vehicle.MavlinkVehicle`.
 
 SET_MODE
     Decoded as PX4 ``custom_mode`` (main << 16 | sub << 24); never acknowledged (there is no ACK for it): the next
@@ -10,7 +10,7 @@ Setpoints
     one is counted (``setpoint_bad``, ``setpoint_bad_frame``) and dropped.
 REQUEST_DATA_STREAM
     The legacy stream request, mapped to the message groups ArduPilot uses
-    (:data:`~fahex_sitl.sitl.telemetry.DATA_STREAM_GROUPS`), on the link it came on.
+    (:data:`~fahex_sitl.sitl.vehicle.telemetry.DATA_STREAM_GROUPS`), on the link it came on.
 TIMESYNC, PING
     TIMESYNC (tc1 = 0) is answered with our boot time in ns, PING requests (target 0) are echoed to the sender.
 FILE_TRANSFER_PROTOCOL
@@ -28,11 +28,11 @@ from typing import Any, Callable
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..mavlink.command_server import Out
-from ..mavlink.mission_server import statustext_msg
+from ...mavlink.command_server import Out
+from ...mavlink.mission_server import statustext_msg
 from .attitude_offboard import thrust_body_of
 from .telemetry import DATA_STREAM_GROUPS
-from ..mavlink.px4_modes import mode_from_custom_mode
+from ...mavlink.px4_modes import mode_from_custom_mode
 
 __all__ = ["table"]
 

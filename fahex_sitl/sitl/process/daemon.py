@@ -46,8 +46,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..control.layout import O_REF_POS
-from .clock import BootClock, Pacer, chunk_ticks
+from ...control.layout import O_REF_POS
+from ..vehicle.clock import BootClock, Pacer, chunk_ticks
 from .links import open_links, ready as ready_sockets
 from .run_args import DaemonConfig
 from .tlog import Tlogs
@@ -260,7 +260,7 @@ class SitlDaemon:
         sink = self.cfg.rerun
         if not sink:
             return None
-        from ..logging.rerun_log import LiveRecorder
+        from ...logging.rerun_log import LiveRecorder
 
         if sink == "spawn":
             return LiveRecorder(f"fahex_sitl_{self.cfg.sysid}", spawn=True, vehicle=self.loop.vehicle)

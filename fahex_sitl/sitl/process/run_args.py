@@ -22,9 +22,9 @@ import socket
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import ConfigError
+from ...config import ConfigError
 from .addresses import parse_hostport
-from .geo import DEFAULT_HOME, GeoPoint, parse_home
+from ..autopilot.geo import DEFAULT_HOME, GeoPoint, parse_home
 from .links import LinkConfig
 
 __all__ = ["DaemonConfig", "add_run_parser", "config_from_args", "cmd_run", "signing_key", "GCS_LOCAL_BASE",
@@ -129,7 +129,7 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
                    help="where the API link sends (default 127.0.0.1:14540+N)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter at start-up (repeatable), e.g. RTL_RETURN_ALT=15")
-    from ..cli import seed_int
+    from ...cli import seed_int
 
     p.add_argument("--seed", type=seed_int, default=0, help="seed of sensor noise and turbulence (>= 0)")
     p.add_argument("--stats-json", type=Path, default=None, help="write the run summary as JSON at exit")

@@ -8,13 +8,13 @@ link that asked, as every other stream of :class:`~fahex_sitl.mavlink.stream_sch
 The sensors are ideal, read from the model (the autopilot's state estimate is the true state):
 
 - acceleration: the specific force in body FRD, ``Rᵀ (dv/dt − g)``, with ``dv/dt`` the snapshot's kinematic
-  acceleration (:class:`~fahex_sitl.sitl.telemetry.SnapshotBuilder`: it reads −g on z at rest, as an accelerometer
+  acceleration (:class:`~fahex_sitl.sitl.vehicle.telemetry.SnapshotBuilder`: it reads −g on z at rest, as an accelerometer
   does);
 - rates: the body rates; magnetic field: a fixed Earth field in NED (PX4 SITL's at its default home, in gauss)
   rotated into the body frame; pressure: the ISA atmosphere at the AMSL altitude.
 
 Pure: each encoder of :data:`STREAM_ENCODERS` is a function of a frozen
-:class:`~fahex_sitl.sitl.telemetry.VehicleSnapshot` only (no autopilot, no loop, no clock).
+:class:`~fahex_sitl.sitl.vehicle.telemetry.VehicleSnapshot` only (no autopilot, no loop, no clock).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from typing import Any, Callable
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..model.rotation import quat_to_dcm
+from ...model.rotation import quat_to_dcm
 from .telemetry import VehicleSnapshot, i16
 
 __all__ = ["ON_REQUEST_RATES_HZ", "STREAM_ENCODERS", "EARTH_FIELD_NED_GAUSS", "isa_pressure_hpa", "imu"]

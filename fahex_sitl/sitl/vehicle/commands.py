@@ -1,12 +1,12 @@
 """The vehicle's commands: ``MAV_CMD_*`` → autopilot calls and telemetry requests (docs/mavlink.md, "Commands").
 
 :func:`command_table` gives the handlers :class:`~fahex_sitl.mavlink.command_server.CommandServer` dispatches to
-for a :class:`~fahex_sitl.sitl.mavlink_vehicle.MavlinkVehicle`. Each handler reads the normalised command's
+for a :class:`~fahex_sitl.sitl.vehicle.mavlink_vehicle.MavlinkVehicle`. Each handler reads the normalised command's
 parameters (NaN or out of range: the documented default or a refusal), calls the autopilot (or the link's telemetry
 schedule) and returns ``(Verdict, extra messages)``. Implemented: COMPONENT_ARM_DISARM (force 21196, QGC 2989),
 NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE (PX4 layout: p2 main, p3 sub),
 DO_REPOSITION, DO_CHANGE_SPEED, DO_SET_HOME, DO_SET_MISSION_CURRENT, INJECT_FAILURE
-(:mod:`~fahex_sitl.sitl.failure_policy`), SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL, REQUEST_MESSAGE,
+(:mod:`~fahex_sitl.sitl.vehicle.failure_policy`), SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL, REQUEST_MESSAGE,
 REQUEST_AUTOPILOT_CAPABILITIES and GET_HOME_POSITION.
 
 NAV_TAKEOFF param7 (docs/mavlink.md): NaN → MIS_TAKEOFF_ALT; COMMAND_INT with a relative frame → relative; a value
@@ -21,9 +21,9 @@ from functools import partial
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..mavlink.command_server import Command, Handler, Out, finite
-from ..mavlink.mission_server import statustext_msg
-from .autopilot import FORCE_ARM_MAGIC, FORCE_ARM_QGC, Verdict, mode_from_px4
+from ...mavlink.command_server import Command, Handler, Out, finite
+from ...mavlink.mission_server import statustext_msg
+from ..autopilot import FORCE_ARM_MAGIC, FORCE_ARM_QGC, Verdict, mode_from_px4
 
 __all__ = ["command_table"]
 
@@ -31,7 +31,7 @@ C = mavlink
 
 
 def command_table(mv) -> dict[int, Handler]:
-    """``MAV_CMD → handler`` for the vehicle ``mv`` (a :class:`~fahex_sitl.sitl.mavlink_vehicle.MavlinkVehicle`:
+    """``MAV_CMD → handler`` for the vehicle ``mv`` (a :class:`~fahex_sitl.sitl.vehicle.mavlink_vehicle.MavlinkVehicle`:
     its ``ap``, ``params``, ``links``, ``failures`` and telemetry producers)."""
     table = {
         C.MAV_CMD_COMPONENT_ARM_DISARM: _arm,

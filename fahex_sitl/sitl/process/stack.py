@@ -20,19 +20,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterable
 
-from ..config import ConfigError
-from .clock import BootClock
-from .geo import DEFAULT_HOME, GeoPoint, LocalFrame
+from ...config import ConfigError
+from ..vehicle.clock import BootClock
+from ..autopilot.geo import DEFAULT_HOME, GeoPoint, LocalFrame
 
 if TYPE_CHECKING:   # for the annotations only: importing these compiles flight code
-    from ..logging.flight_log import FlightLogger
-    from ..mavlink.param_server import ParamStore
-    from ..model.vehicle import VehicleConfig
-    from ..sim.closed_loop import ClosedLoop
-    from ..sim.options import EngineOptions
-    from .mavlink_vehicle import MavlinkVehicle
-    from .autopilot import Autopilot
-    from .winch import Winch
+    from ...logging.flight_log import FlightLogger
+    from ...mavlink.param_server import ParamStore
+    from ...model.vehicle import VehicleConfig
+    from ...sim.closed_loop import ClosedLoop
+    from ...sim.options import EngineOptions
+    from ..vehicle.mavlink_vehicle import MavlinkVehicle
+    from ..autopilot import Autopilot
+    from ..vehicle.winch import Winch
 
 # numpy, numba and the engine are imported inside build_stack: this module is imported when the ``run``
 # sub-command is registered, and some kernels compile when their module is imported (see compile_outlook).
@@ -112,13 +112,13 @@ def build_stack(*, vehicle=None, controllers: Path | None = None, home: GeoPoint
     cold, estimate = compile_outlook() if warm_up else (False, 0.0)   # before the engine is imported
     import numpy as np
 
-    from ..control.artifact import load_cascade
-    from ..model.params import initial_state
-    from ..model.vehicle import VehicleConfig, load_vehicle
-    from ..sim.closed_loop import ClosedLoop
-    from ..sim.options import EngineOptions
-    from .mavlink_vehicle import MavlinkVehicle
-    from .autopilot import Autopilot
+    from ...control.artifact import load_cascade
+    from ...model.params import initial_state
+    from ...model.vehicle import VehicleConfig, load_vehicle
+    from ...sim.closed_loop import ClosedLoop
+    from ...sim.options import EngineOptions
+    from ..vehicle.mavlink_vehicle import MavlinkVehicle
+    from ..autopilot import Autopilot
 
     vehicle = vehicle if isinstance(vehicle, VehicleConfig) else load_vehicle(vehicle)
     lim = vehicle.limits
@@ -140,7 +140,7 @@ def build_stack(*, vehicle=None, controllers: Path | None = None, home: GeoPoint
     clock = clock or BootClock()
     winch = None
     if payload:                 # the Sect. 5.1 payload and its winch (compid 169)
-        from .winch import Winch
+        from ..vehicle.winch import Winch
 
         winch = Winch(loop, clock)
     mav = MavlinkVehicle(autopilot, store, clock, sysid=sysid, n_links=n_links, winch=winch)
@@ -156,7 +156,7 @@ def build_stack(*, vehicle=None, controllers: Path | None = None, home: GeoPoint
 
 def _param_store(vehicle, opts, sysid: int, speedup: float, source: str, overrides: Iterable[tuple[str, float]]):
     """Every parameter declared (defaults from the vehicle and the engine options), then ``overrides`` set."""
-    from .params import build_param_store
+    from ..vehicle.params import build_param_store
 
     store = build_param_store(vehicle, sysid=sysid, speedup=speedup, control_hz=opts.control_hz,
                               physics_hz=opts.physics_hz, controller_source=source, max_accel=opts.max_accel,
@@ -173,7 +173,7 @@ def _param_store(vehicle, opts, sysid: int, speedup: float, source: str, overrid
 
 def _read_mission(path: Path):
     """The mission in ``path``; a ConfigError that names the file (and the line) on a mistake."""
-    from ..mission.files import MissionFileError, load_mission
+    from ...mission.files import MissionFileError, load_mission
 
     try:
         return load_mission(path)
@@ -186,7 +186,7 @@ def _read_mission(path: Path):
 def _warm_up(make_loop: Callable[[], Any], cold: bool, estimate: float, log: Callable[[str], None] | None) -> None:
     """One tick of a throwaway closed loop: compiles the flight code on a cold numba cache (and says so in ``log``),
     loads it from the cache otherwise; the time a compile took is remembered for the next estimate."""
-    from ..progress import phase
+    from ...progress import phase
 
     if cold and log is not None:
         log(f"compiling the flight code, once: ~{estimate:.0f} s (numba; later starts load it from the cache)")
@@ -201,10 +201,10 @@ def _warm_up(make_loop: Callable[[], Any], cold: bool, estimate: float, log: Cal
 
 def file_services(autopilot, mav, params, log_dir: Path, sysid: int, announce: Callable[[str], None] | None = None):
     """(the flight logger, the file services: log download and MAVFTP with the parameter file and the mission)."""
-    from ..logging.flight_log import FlightLogger
-    from ..mission.files import PlannedHome, format_plan
-    from .file_services import FileServices, params_file
-    from .mavlink_vehicle import FLIGHT_SW_VERSION
+    from ...logging.flight_log import FlightLogger
+    from ...mission.files import PlannedHome, format_plan
+    from ..vehicle.file_services import FileServices, params_file
+    from ..vehicle.mavlink_vehicle import FLIGHT_SW_VERSION
 
     logger = FlightLogger(autopilot, params, log_dir, sw_version=FLIGHT_SW_VERSION, sysid=sysid, announce=announce)
 

@@ -14,7 +14,7 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from .autopilot.offboard import PositionSetpoint
+from ..autopilot.offboard import PositionSetpoint
 
 __all__ = ["decode_position_target", "GLOBAL_FRAMES"]
 

@@ -3,7 +3,7 @@ client and the vehicle, for tests and for users who want to see what a bad radio
 
 ::
 
-    python -m fahex_sitl.sitl.lossy_relay --listen 127.0.0.1:14560 --target 127.0.0.1:14550 \\
+    python -m fahex_sitl.testing.lossy_relay --listen 127.0.0.1:14560 --target 127.0.0.1:14550 \\
         --loss 0.2 --burst 3 --dup 0.05 --reorder 0.05 --delay-ms 20 --jitter-ms 10 --seed 1 --duration 600
 
 Clients talk to ``--listen``; every client address gets its own upstream socket to ``--target`` (a small NAT), so the
@@ -43,7 +43,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Callable, Optional
 
-from .addresses import parse_hostport
+from ..sitl.process.addresses import parse_hostport
 
 __all__ = ["Impairment", "DirectionStats", "RelayStats", "GilbertLoss", "LossyRelay", "main", "parse_hostport"]
 
@@ -358,8 +358,8 @@ class LossyRelay:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``python -m fahex_sitl.sitl.lossy_relay``."""
-    p = argparse.ArgumentParser(prog="python -m fahex_sitl.sitl.lossy_relay", description=__doc__.split("\n\n")[0],
+    """The command line of ``python -m fahex_sitl.testing.lossy_relay``."""
+    p = argparse.ArgumentParser(prog="python -m fahex_sitl.testing.lossy_relay", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--listen", required=True, help="HOST:PORT the clients send to (loopback)")
     p.add_argument("--target", required=True, help="HOST:PORT of the vehicle (loopback), e.g. its --listen port")

@@ -19,8 +19,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..mavlink.command_server import Command
-from .autopilot import Verdict
+from ...mavlink.command_server import Command
+from ..autopilot import Verdict
 
 __all__ = ["FailurePolicy", "SENSOR_FAILURE_GROUPS"]
 

@@ -14,7 +14,7 @@ Breach rule (PX4 ``Geofence::isInsidePolygonOrCircle``)
     Boundaries count as inside their zone. Reasons are short (they go into a 50-character STATUSTEXT). Optional limits relative to home: ``max_hor_m`` (``GF_MAX_HOR_DIST``,
     horizontal distance) and ``max_ver_m`` (``GF_MAX_VER_DIST``, height above home); 0 disables each.
 Geometry
-    Vertices and centres are converted once to the flat-earth NED plane of :class:`~fahex_sitl.sitl.geo.LocalFrame`
+    Vertices and centres are converted once to the flat-earth NED plane of :class:`~fahex_sitl.sitl.autopilot.geo.LocalFrame`
     (error ~1 cm at 500 m); points are tested with an even-odd ray cast, circles by distance. Altitudes of fence
     items are ignored (2-D fences, as PX4's).
 """
@@ -27,7 +27,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from ..mission.fence_rules import vertex_count
+from ...mission.fence_rules import vertex_count
 from .geo import LocalFrame
 
 __all__ = ["Geofence", "Polygon", "Circle", "point_in_polygon", "FENCE_VERTEX_INCL", "FENCE_VERTEX_EXCL",

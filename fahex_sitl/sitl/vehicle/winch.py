@@ -34,10 +34,10 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..mavlink.command_server import Command, CommandServer, Out
-from ..model import layout as L
-from ..model.dynamics import winch as cable_length
-from .autopilot.events import Verdict
+from ...mavlink.command_server import Command, CommandServer, Out
+from ...model import layout as L
+from ...model.dynamics import winch as cable_length
+from ..autopilot.events import Verdict
 
 __all__ = ["WINCH_COMPID", "Winch", "RATE_MAX_M_S", "STATUS_RATE_HZ", "FLAG"]
 

@@ -1,6 +1,6 @@
 """MAVLink side of the task modes (:mod:`fahex_sitl.sitl.autopilot.flight_tasks`): ``MANUAL_CONTROL``,
 ``FOLLOW_TARGET``, ``MAV_CMD_DO_ORBIT`` and ``ORBIT_EXECUTION_STATUS``, hooked into a
-:class:`~fahex_sitl.sitl.mavlink_vehicle.MavlinkVehicle` by :func:`install` (docs/mavlink.md)."""
+:class:`~fahex_sitl.sitl.vehicle.mavlink_vehicle.MavlinkVehicle` by :func:`install` (docs/mavlink.md)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from .autopilot import FlightMode, Verdict
+from ..autopilot import FlightMode, Verdict
 
 __all__ = ["install", "extra_telemetry"]
 

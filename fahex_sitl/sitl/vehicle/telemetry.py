@@ -2,7 +2,7 @@
 
 :class:`SnapshotBuilder` reads the autopilot and its closed loop once per telemetry step into a frozen
 :class:`VehicleSnapshot` (plain floats, ints and tuples: nothing in it changes when the vehicle flies on). Each
-encoder of :data:`ENCODERS` (and of :data:`~fahex_sitl.sitl.telemetry_streams.STREAM_ENCODERS`) is a pure function
+encoder of :data:`ENCODERS` (and of :data:`~fahex_sitl.sitl.vehicle.telemetry_streams.STREAM_ENCODERS`) is a pure function
 ``snapshot -> message``: it never reads the autopilot, the loop or a clock. The default rates (:data:`DEFAULT_RATES_HZ`)
 and the legacy REQUEST_DATA_STREAM groups (:data:`DATA_STREAM_GROUPS`) live here too.
 
@@ -22,11 +22,11 @@ from typing import Any, Callable
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..control import layout as CL
-from ..model import layout as L
-from ..model.vehicle import SensorConfig
-from .geo import GeoPoint
-from ..mavlink.px4_modes import FlightMode, base_mode_flags, px4_custom_mode
+from ...control import layout as CL
+from ...model import layout as L
+from ...model.vehicle import SensorConfig
+from ..autopilot.geo import GeoPoint
+from ...mavlink.px4_modes import FlightMode, base_mode_flags, px4_custom_mode
 
 __all__ = ["VehicleSnapshot", "BatteryReading", "Airframe", "SnapshotBuilder", "ENCODERS", "DEFAULT_RATES_HZ",
            "DATA_STREAM_GROUPS", "heartbeat", "home_position", "extended_sys_state", "pwm"]
@@ -123,7 +123,7 @@ class SnapshotBuilder:
     Parameters
     ----------
     autopilot : the :class:`~fahex_sitl.sitl.autopilot.Autopilot`.
-    clock : the :class:`~fahex_sitl.sitl.clock.BootClock` of the MAVLink timestamps.
+    clock : the :class:`~fahex_sitl.sitl.vehicle.clock.BootClock` of the MAVLink timestamps.
     """
 
     def __init__(self, autopilot, clock):

@@ -17,7 +17,7 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Any, Iterable
 
-from ..config import ConfigError
+from ...config import ConfigError
 
 # pymavlink is imported when the first link is opened, so that registering the ``run`` sub-command costs the other
 # commands nothing.
@@ -93,7 +93,7 @@ class UdpLink:
     def set_signing(self, key: bytes, timestamp: int | None = None) -> None:
         """MAVLink 2 signing (devguide message_signing.md): sign everything sent, accept only correctly signed
         packets with increasing timestamps (pymavlink's checks: a new stream at most one minute old)."""
-        from ..mavlink.signing import SignatureVerifier, signing_timestamp as at
+        from ...mavlink.signing import SignatureVerifier, signing_timestamp as at
 
         ts = at(self.unix_time()) if timestamp is None else int(timestamp)
         self.tx.signing.secret_key = key
@@ -171,7 +171,7 @@ class UdpLink:
         comp = getattr(msg, "src_component", None)
         tx = self.tx if comp is None else self._component_packer(int(comp))
         if tx.signing.sign_outgoing:        # the timestamp follows the clock (fahex_sitl.mavlink.signing)
-            from ..mavlink.signing import stamp_outgoing
+            from ...mavlink.signing import stamp_outgoing
 
             tx.signing.timestamp = max(tx.signing.timestamp, self.rx.signing.timestamp)
             stamp_outgoing(tx, self.unix_time())

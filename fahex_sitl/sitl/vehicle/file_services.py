@@ -1,7 +1,7 @@
 """The vehicle's file services on every link: flight logs (``LOG_*``) and MAVFTP (docs/mavlink.md, "Flight logs",
 "FTP").
 
-:class:`FileServices` is what :class:`~fahex_sitl.sitl.mavlink_vehicle.MavlinkVehicle` calls for the messages in
+:class:`FileServices` is what :class:`~fahex_sitl.sitl.vehicle.mavlink_vehicle.MavlinkVehicle` calls for the messages in
 :data:`MESSAGES` and from its protocol timer; it keeps one :class:`~fahex_sitl.mavlink.log_server.LogServer` and one
 :class:`~fahex_sitl.mavlink.ftp_server.FtpServer` per link (a transfer on one link never disturbs another, as PX4
 runs one handler per MAVLink instance). The FTP root serves the log directory, the parameters (QGroundControl's
@@ -13,8 +13,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable
 
-from ..mavlink.ftp_server import FtpServer, ftp_message
-from ..mavlink.log_server import LogServer
+from ...mavlink.ftp_server import FtpServer, ftp_message
+from ...mavlink.log_server import LogServer
 
 __all__ = ["FileServices", "MESSAGES", "params_file"]
 
