@@ -14,6 +14,9 @@ import json
 import sys
 from pathlib import Path
 
+from .argtypes import (  # noqa: F401 - the argparse types, public here too
+    OneLineParser, finite_float, positive_float, positive_int, seed_int, spread_fraction,
+)
 from .config import ConfigError
 
 __all__ = ["main", "OneLineParser", "finite_float", "positive_float", "positive_int", "seed_int", "spread_fraction", "version"]
@@ -32,63 +35,6 @@ def version() -> str:
         from . import __version__
 
         return __version__
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse, but a mistake on the command line is one line on stderr (and exit status 2), not the usage."""
-
-    def error(self, message: str):
-        self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
-
-
-def _int_at_least(text: str, low: int) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {text!r}") from None
-    if n < low:
-        raise argparse.ArgumentTypeError(f"must be >= {low}, got {n}")
-    return n
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    return _int_at_least(text, 1)
-
-
-def seed_int(text: str) -> int:
-    """argparse type: a random seed, an integer >= 0 (numpy's generators refuse negative seeds)."""
-    return _int_at_least(text, 0)
-
-
-def _float_where(text: str, ok, expected: str, must: str) -> float:
-    """``float(text)`` if it is finite and ``ok(x)``; else an argparse error: "expected {expected}" for text that
-    is not a number, "must be {must}" for a number out of range."""
-    import math
-
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
-    if not (math.isfinite(x) and ok(x)):
-        raise argparse.ArgumentTypeError(f"must be {must}, got {text}")
-    return x
-
-
-def finite_float(text: str) -> float:
-    """argparse type: a finite number."""
-    return _float_where(text, lambda x: True, "a number", "a finite number")
-
-
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    return _float_where(text, lambda x: x > 0.0, "a number > 0", "a finite number > 0")
-
-
-def spread_fraction(text: str) -> float:
-    """argparse type: a relative half-width 0 <= s < 1 (s >= 1 would draw zero or negative masses)."""
-    return _float_where(text, lambda x: 0.0 <= x < 1.0, "a number in [0, 1)",
-                        "in [0, 1) (a spread >= 1 draws zero or negative masses)")
 
 
 def _user_error(exc: BaseException) -> str | None:
@@ -318,13 +264,13 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     """Monte Carlo over m, I and the six motor time constants (uniform within ±spread)."""
-    from .scenarios.montecarlo import monte_carlo
+    from .campaign.montecarlo import monte_carlo
 
     mc = monte_carlo(args.file, draws=args.draws, spread=args.spread, seed=args.seed, workers=args.workers,
                      scheduler=args.scheduler, progress=not args.json)
     figs = []
     if not args.no_plots:
-        from .scenarios.montecarlo import plot_monte_carlo
+        from .campaign.montecarlo import plot_monte_carlo
 
         figs = [str(plot_monte_carlo(mc, args.out))]
     data = mc.summary()
@@ -374,7 +320,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         data = bench_campaign(flights=48 if args.quick else 96)
         _emit(args, data, "\n".join(f"{k:48s} {v:10.3f}" for k, v in data.items()))
         return 0
-    from .perf.bench import run_benchmarks
+    from .perf.suite import run_benchmarks
 
     data = run_benchmarks(quick=args.quick, design=args.design, sitl=not args.no_sitl)
     lines = [f"{k:32s} {v:10.3f}" for k, v in data.items()]
@@ -395,6 +341,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     r.pop("_curves")
     _emit(args, r, format_report(r) + "".join(f"\n  figure: {f}" for f in r["figures"]))
     return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``fahex-sitl run``: the options into a daemon configuration (a mistake is one line, before anything is
+    compiled), then the daemon until it is stopped."""
+    from .sitl.process.daemon import run_daemon
+    from .sitl.process.run_args import config_from_args
+
+    return run_daemon(config_from_args(args))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -475,7 +430,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_bench)
     from .sitl.process.run_args import add_run_parser
 
-    add_run_parser(sub)
+    add_run_parser(sub).set_defaults(func=cmd_run)
     return parser
 
 

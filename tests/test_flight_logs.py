@@ -368,15 +368,15 @@ def test_the_log_is_complete_before_the_disarm_is_sent(tmp_path):
     v = _Vehicle(tmp_path)
     mav = MavlinkVehicle(v.ap, v.params, BootClock(source=lambda: v.wall), sysid=1)
     v.fly(0.1)
-    outs = mav.handle(_msg(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
-                                                          0)), v.wall, 0)
-    v.log.outputs(outs, v.loop.t)
+    mav.handle(_msg(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)),
+               v.wall, 0)
+    v.log.before_send(mav.take_announcements(), v.loop.t)
     v.fly(0.3)
     assert v.log.active
     outs = mav.handle(_msg(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0,
                                                           0)), v.wall, 0)
     assert any(m.get_type() == "HEARTBEAT" for _ln, m in outs)     # the disarm's broadcast, about to go out
-    v.log.outputs(outs, v.loop.t)
+    v.log.before_send(mav.take_announcements(), v.loop.t)
     assert not v.log.active
     [path] = v.log.finished
     size = path.stat().st_size

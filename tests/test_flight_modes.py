@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fahex_sitl.control import layout as CL
-from fahex_sitl.sitl.vehicle import attitude_offboard as AO
+from fahex_sitl.sitl.autopilot import offboard as AO
 from fahex_sitl.sitl.autopilot.manual import expo_deadzone
 from test_sitl_protocol import Bench, FlightMode, M, of_type
 
@@ -104,7 +104,7 @@ def test_attitude_target_thrust_rates_and_bad_input():
     # thrust outside 0..1 and non-finite thrust_body are dropped (counted), the vehicle keeps holding
     _send_att(b, 0b111, thrust=1.5)
     _send_att(b, 0b100111, tb=(math.nan, 0, -0.1))
-    assert b.mv.counters["setpoint_bad"] == 2 and b.ap._att is None
+    assert b.mv.counters["setpoint_bad"] == 2 and b.ap.offboard.att is None
     _send_att(b, 0b111, thrust=hover)
     assert b.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0)[0] == 0
     assert b.loop.cmd[CL.C_DIRECT] == 3 and b.loop.cmd[CL.C_FORCE + 2] == pytest.approx(-b.loop.vehicle.mass * 9.81)
@@ -112,7 +112,7 @@ def test_attitude_target_thrust_rates_and_bad_input():
     for _ in range(10):
         _send_att(b, 0b10000100, thrust=hover, rates=(0.1, 0.0, 0.0))
         b.fly(0.2)
-    assert b.ap._att.roll == pytest.approx(0.2, abs=0.03) and math.degrees(b.ap.state.roll) > 8.0
+    assert b.ap.offboard.att.roll == pytest.approx(0.2, abs=0.03) and math.degrees(b.ap.state.roll) > 8.0
     # thrust_body y, level: a force to the right (east), no tilt (0.69 N on 0.666 kg: 1.04 m/s^2 less drag)
     for _ in range(10):                                  # level first (the rates left it rolled)
         _send_att(b, 0b00100111, tb=(0.0, 0.0, -hover))

@@ -16,7 +16,8 @@ from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
-from fahex_sitl.mavlink.mission_server import MissionServer, mission_current_msg  # noqa: E402
+from fahex_sitl.mavlink.messages import mission_current_msg  # noqa: E402
+from fahex_sitl.mavlink.mission_server import MissionServer  # noqa: E402
 from fahex_sitl.mission.items import Mission, MissionItem  # noqa: E402
 
 mavlink = mavutil.mavlink
@@ -350,17 +351,16 @@ def test_request_beyond_count_is_invalid_sequence():
 
 
 def test_set_current_broadcasts_mission_current_and_marks_the_item():
-    seen = []
-    server = MissionServer(on_current=seen.append)
+    server = MissionServer()
     uploaded(server, 4)
     gcs = Gcs(server)
     (cur,) = gcs.send(M.MAVLink_mission_set_current_message(1, 1, 2))
     assert cur.get_type() == "MISSION_CURRENT" and cur.seq == 2 and cur.total == 4
-    assert server.current_seq == 2 and seen == [2]
+    assert server.current_seq == 2 and server.store.current_seq == 2
     assert [m.current for m in gcs.download()] == [0, 0, 1, 0]
     (txt,) = gcs.send(M.MAVLink_mission_set_current_message(1, 1, 4))
     assert txt.get_type() == "STATUSTEXT" and "4" in txt.text
-    assert server.current_seq == 2 and seen == [2]
+    assert server.current_seq == 2 and server.store.current_seq == 2
     ok, msgs = server.set_current(0)  # MAV_CMD_DO_SET_MISSION_CURRENT / executor path
     assert ok and msgs[0].seq == 0
 
@@ -397,16 +397,24 @@ def test_fence_and_rally_are_separate_plans_unknown_type_unsupported():
     assert all(len(server.plan(t)) == 0 for t in (0, 1, 2))
 
 
-def test_on_change_callback_and_set_plan():
-    changes = []
-    server = MissionServer(on_change=lambda t, plan: changes.append((t, len(plan))))
+def test_plan_changes_reach_the_store_and_set_plan():
+    server = MissionServer()
+    store, changes = server.store, []
+
+    def look():     # each replaced plan, as a reader of the store sees it: (revision of the MISSION plan, length)
+        changes.append((store.revision[0], len(store.mission)))
+
     uploaded(server, 3)
+    look()
     verdict, msgs = server.set_plan(Mission.from_items(waypoints(2)))
     assert verdict.ok and msgs[0].total == 2
+    look()
     verdict, msgs = server.set_plan(Mission.from_items([MissionItem(0, 1, 16)]))
     assert not verdict.ok and msgs == [] and len(server.mission) == 2
+    look()
     Gcs(server).count(0)
-    assert changes == [(0, 3), (0, 2), (0, 0)] and server.mission_version == 3
+    look()
+    assert changes == [(1, 3), (2, 2), (2, 2), (3, 0)] and server.mission_version == 3
 
 
 def test_mission_current_builder():

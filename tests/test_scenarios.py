@@ -11,7 +11,7 @@ import pytest
 
 from fahex_sitl.model.params import hover_state
 from fahex_sitl.model.vehicle import default_vehicle
-from fahex_sitl.scenarios.montecarlo import monte_carlo
+from fahex_sitl.campaign.montecarlo import monte_carlo
 from fahex_sitl.scenarios.runner import ExitStatus, run_file
 from fahex_sitl.sim import DIST_FORCE, ClosedLoop
 

@@ -19,7 +19,8 @@ from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from fahex_sitl.control import layout as CL  # noqa: E402
 from fahex_sitl.mission.items import Mission, MissionItem  # noqa: E402
-from fahex_sitl.sitl.vehicle.clock import BootClock, Pacer, chunk_ticks  # noqa: E402
+from fahex_sitl.sitl.process.pacer import Pacer, chunk_ticks  # noqa: E402
+from fahex_sitl.sitl.vehicle.clock import BootClock  # noqa: E402
 from fahex_sitl.sitl.autopilot.geo import DEFAULT_HOME, LocalFrame, parse_home  # noqa: E402
 from fahex_sitl.sitl.vehicle.mavlink_vehicle import CAPABILITIES, FLIGHT_SW_VERSION  # noqa: E402
 from fahex_sitl.sitl.process.stack import build_stack  # noqa: E402

@@ -14,7 +14,7 @@ Epigraph form. With ``s = log t`` and, per channel, a finite set Ω of frequenci
                           |λ|² ≤ ω_max²   (for every free pole).
 
 Each constraint is smooth where σ̄ is simple (always so for the vector channels of a single-axis loop; clusters
-are handled by the non-smooth method of :mod:`structured`), with gradients from the same factors as the
+are handled by the non-smooth method of :mod:`nonsmooth`), with gradients from the same factors as the
 non-smooth method: ``dT = L dK̃ R`` and ``dλ = w^H dA_cl v`` (eigenvectors normalised ``w^H v = 1``). SciPy's SLSQP
 (Kraft's sequential least squares) solves the grid problem; then the exact H∞ norms are computed by the
 Hamiltonian level-set method (:mod:`hinfnorm`) and every local peak within ``peak_band`` of the largest norm is

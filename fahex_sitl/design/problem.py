@@ -9,7 +9,7 @@ closed-loop eigenvalues. Both local solvers (:mod:`nonsmooth`, :mod:`epigraph`) 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Sequence
+from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,10 +18,7 @@ from .hinfnorm import Channel, _FreqEval, _level_set, _local_peaks
 from .lti import StateSpace, augment, partition
 from .structures import Structure
 
-if TYPE_CHECKING:
-    from .structured import SolverOptions
-
-__all__ = ["fixed_modes", "free_mask"]
+__all__ = ["SolverOptions", "fixed_modes", "free_mask"]
 
 
 def fixed_modes(P: StateSpace, ny: int, nu: int, rtol: float = 1e-8) -> NDArray:
@@ -64,6 +61,62 @@ def free_mask(lam: NDArray, fixed: NDArray, match_tol: float | None = None) -> N
         if match_tol is None or d[j] <= match_tol * (1.0 + abs(fm)):
             free[j] = False
     return free
+
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Options of :func:`~.structured.hinfstruct` (and of the problem it solves).
+
+    Attributes
+    ----------
+    max_iter : int
+        Iterations per start (H∞ phase).
+    rtol : float
+        Stop a start when the relative decrease of γ stays below ``rtol`` for ``stall_iter``
+        consecutive iterations, or when the QP predicts less than ``rtol·γ/10``.
+    stall_iter : int
+        See ``rtol``.
+    max_time : float or None
+        Wall-clock budget in s for the whole call (checked between iterations; at least one start
+        is always completed up to its first iterate).
+    min_decay : float
+        Required decay rate α ≥ 0: closed-loop poles (fixed modes excepted) satisfy
+        :math:`\\operatorname{Re}\\lambda \\le -\\alpha`.
+    norm_tol : float
+        Relative accuracy of each H∞ norm evaluation.
+    enrich : float
+        Relative band ν: local peaks with value ≥ (1 − ν)·γ enter the QP (Apkarian–Noll Ω_e).
+    armijo : float
+        Sufficient-decrease constant of the line search.
+    start_scale : float
+        Standard deviation of random starting parameters.
+    stab_max_iter : int
+        Iterations allowed to stabilise a start (spectral-abscissa phase).
+    mult_tol : float
+        Singular values within this relative distance of σ̄ are treated as a cluster (multiple σ̄).
+    method : str
+        Local method of each start: ``"sqp"`` (epigraph SQP over refined frequency grids, :mod:`epigraph`; takes
+        pole regions and several plants) or ``"nonsmooth"`` (the tangent-QP / BFGS method of this module; one
+        plant, decay rate only).
+    sqp_budget : int
+        SQP iterations allowed to a given start (``theta0``) over all its grid rounds; a random one gets a fifth.
+    """
+
+    max_iter: int = 300
+    rtol: float = 1e-7
+    stall_iter: int = 4
+    max_time: float | None = None
+    min_decay: float = 0.0
+    norm_tol: float = 1e-10
+    enrich: float = 0.25
+    armijo: float = 1e-4
+    start_scale: float = 1.0
+    stab_max_iter: int = 300
+    mult_tol: float = 0.02
+    method: str = "sqp"
+    sqp_budget: int = 600
+
 
 
 @dataclass

@@ -34,35 +34,30 @@ and :math:`\\Phi(s) = (sI - A_{cl})^{-1}` the closed loop varies as
 with :math:`J = d\\tilde K / d\\theta` given by the structure.  The Clarke subdifferential of
 :math:`f` is the convex hull of these gradients over the *active* channels and peak frequencies.
 
-*Descent step.*  The iteration works on :math:`\\log f` (same minimisers and kinks, but a curvature
-that no longer scales with γ, which spans decades between a barely stabilising start and the
-optimum).  At each iterate the model pieces are: every local maximum :math:`(i, \\omega_k)` of
-:math:`\\bar\\sigma(T_i(j\\omega))` with value :math:`\\ge (1 - \\nu) f` (Apkarian & Noll's enriched
-set :math:`\\Omega_e`, found from the imaginary eigenvalues of the Hamiltonian at that level, see
-:mod:`hinfnorm`), the top peak of every other channel (so that a quiet channel a long step would
-wake up is in the model), and, for a cluster of near-equal singular values, rank-one samples of
-its subdifferential.  The step solves the tangent minimax QP
+*Local method* (``SolverOptions.method``).  Two local methods use these gradients:
 
-.. math::
+- ``"sqp"``, the default: sequential quadratic programming on the epigraph of :math:`\\log f` over frequency grids
+  refined at the exact peaks (:mod:`epigraph`): SciPy's SLSQP solves the grid problem, the exact H∞ norms
+  (:mod:`hinfnorm`) add every new peak to the grid, until the exact γ is within a tolerance of the grid value. It
+  takes hard pole regions (decay rate, damping, natural frequency: MATLAB's ``TuningGoal.Poles``) and several
+  plants (γ the max over all objective plants), as the cascade design needs.
+- ``"nonsmooth"``: a descent on the finite max itself (:mod:`nonsmooth`).  At each iterate the model pieces are
+  every local maximum :math:`(i, \\omega_k)` of :math:`\\bar\\sigma(T_i(j\\omega))` with value
+  :math:`\\ge (1 - \\nu) f` (Apkarian & Noll's enriched set :math:`\\Omega_e`, found from the imaginary eigenvalues of
+  the Hamiltonian at that level), the top peak of every other channel, and, for a cluster of near-equal singular
+  values, rank-one samples of its subdifferential.  The step solves the tangent minimax QP
 
-    \\min_d \\; \\max_k \\,(\\phi_k + g_k^T d) + \\tfrac12 d^T (B + \\mu I) d
-    \\;\\Longleftrightarrow\\;
-    \\max_{\\lambda \\in \\Delta} \\; \\lambda^T \\phi - \\tfrac12 \\lambda^T G (B + \\mu I)^{-1} G^T \\lambda,
-    \\quad d = -(B + \\mu I)^{-1} G^T \\lambda ,
+  .. math::
 
-exactly, by a small active-set method on the simplex; an Armijo backtracking (safeguarded quadratic
-interpolation) on the true :math:`\\log f` follows, and every destabilising trial point has
-:math:`f = +\\infty`.  :math:`B` is a Powell-damped BFGS approximation of the Hessian of the
-Lagrangian :math:`\\sum_k \\lambda_k \\phi_k(\\theta)`: each active piece is followed to the nearest
-peak of its channel at the new point (the envelope gradient), a cluster by its subgradient nearest
-to the old one.  The proximity term :math:`\\mu` is raised when the line search had to cut the step
-and lowered after full steps (proximity control, as in bundle methods); :math:`B` is reset to a
-scaled identity when it becomes ill-conditioned or the line search fails.  This is a sequential-QP
-method for the finite minimax model, in the spirit of BFGS for non-smooth functions (Lewis &
-Overton), and it handles the optima where several channels tie — the typical solution of Eq. (12).
+      \\min_d \\; \\max_k \\,(\\phi_k + g_k^T d) + \\tfrac12 d^T (B + \\mu I) d
 
-*Stabilisation.*  A start that does not stabilise is first driven to stability by the same minimax
-method applied to the spectral abscissa :math:`\\alpha = \\max \\operatorname{Re}\\lambda_i(A_{cl})`
+  exactly on the simplex of its dual, with :math:`B` a Powell-damped BFGS approximation of the Hessian of the
+  Lagrangian and a proximity term :math:`\\mu` raised when the line search (Armijo, on the true :math:`\\log f`)
+  had to cut the step (in the spirit of BFGS for non-smooth functions, Lewis & Overton).  One plant, decay rate
+  only; it handles clusters of singular values, which the epigraph's smooth constraints assume away.
+
+*Stabilisation.*  A start that does not stabilise is first driven to stability, whatever the local method, by the
+non-smooth minimax descent applied to the spectral abscissa :math:`\\alpha = \\max \\operatorname{Re}\\lambda_i(A_{cl})`
 with eigenvalue gradients :math:`\\operatorname{Re}(S_2 \\tilde C_2 v w^H \\tilde B_2 S_1)^T`
 (:math:`w^H v = 1`), as in HIFOO (Burke, Henrion, Lewis & Overton 2006).  Fixed modes of
 :math:`(A, B_2, C_2)` (e.g. the slow pole of the paper's :math:`W_e`, which no controller moves)
@@ -74,9 +69,9 @@ than the best stabilising starting point.
 
 Layout
 ------
-The structures are in :mod:`structures`, one plant's closed loop, norms and subgradients in :mod:`problem`, the
-non-smooth descents in :mod:`nonsmooth`, the SQP with pole regions and several plants in :mod:`epigraph`; this module
-holds the options, the results and the multi-start driver :func:`hinfstruct`.
+The structures are in :mod:`structures`, one plant's closed loop, norms and subgradients (and the solver options)
+in :mod:`problem`, the non-smooth descents in :mod:`nonsmooth`, the SQP with pole regions and several plants in
+:mod:`epigraph`; this module holds the results and the multi-start driver :func:`hinfstruct`.
 
 References
 ----------
@@ -102,7 +97,7 @@ from .epigraph import PoleRegion, epigraph_descent
 from .hinfnorm import Channel
 from .lti import StateSpace, lft_lower
 from .nonsmooth import _RunStats, minimax_abscissa, minimax_hinf
-from .problem import _Point, _Problem, fixed_modes
+from .problem import SolverOptions, _Point, _Problem, fixed_modes  # noqa: F401 - SolverOptions: public here
 from .structures import (AffineStructure, BlockDiagonal, Structure, TunableGain, TunablePID, TunableSS,  # noqa: F401
                          TunableTF)
 
@@ -126,60 +121,6 @@ __all__ = [
 
 
 # ========================================================================================= results
-@dataclass(frozen=True)
-class SolverOptions:
-    """Options of :func:`hinfstruct`.
-
-    Attributes
-    ----------
-    max_iter : int
-        Iterations per start (H∞ phase).
-    rtol : float
-        Stop a start when the relative decrease of γ stays below ``rtol`` for ``stall_iter``
-        consecutive iterations, or when the QP predicts less than ``rtol·γ/10``.
-    stall_iter : int
-        See ``rtol``.
-    max_time : float or None
-        Wall-clock budget in s for the whole call (checked between iterations; at least one start
-        is always completed up to its first iterate).
-    min_decay : float
-        Required decay rate α ≥ 0: closed-loop poles (fixed modes excepted) satisfy
-        :math:`\\operatorname{Re}\\lambda \\le -\\alpha`.
-    norm_tol : float
-        Relative accuracy of each H∞ norm evaluation.
-    enrich : float
-        Relative band ν: local peaks with value ≥ (1 − ν)·γ enter the QP (Apkarian–Noll Ω_e).
-    armijo : float
-        Sufficient-decrease constant of the line search.
-    start_scale : float
-        Standard deviation of random starting parameters.
-    stab_max_iter : int
-        Iterations allowed to stabilise a start (spectral-abscissa phase).
-    mult_tol : float
-        Singular values within this relative distance of σ̄ are treated as a cluster (multiple σ̄).
-    method : str
-        Local method of each start: ``"sqp"`` (epigraph SQP over refined frequency grids, :mod:`epigraph`; takes
-        pole regions and several plants) or ``"nonsmooth"`` (the tangent-QP / BFGS method of this module; one
-        plant, decay rate only).
-    sqp_budget : int
-        SQP iterations allowed to a given start (``theta0``) over all its grid rounds; a random one gets a fifth.
-    """
-
-    max_iter: int = 300
-    rtol: float = 1e-7
-    stall_iter: int = 4
-    max_time: float | None = None
-    min_decay: float = 0.0
-    norm_tol: float = 1e-10
-    enrich: float = 0.25
-    armijo: float = 1e-4
-    start_scale: float = 1.0
-    stab_max_iter: int = 300
-    mult_tol: float = 0.02
-    method: str = "sqp"
-    sqp_budget: int = 600
-
-
 @dataclass(frozen=True)
 class StartRecord:
     """Outcome of one start: index, initial and final γ, iterations, seconds and why it stopped."""

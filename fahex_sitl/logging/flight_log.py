@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control import layout as CL
+from ..mavlink.messages import StatusText
 from ..model import layout as L
 from ..model.dynamics import winch
 from ..model.rotation import euler_to_quat
@@ -276,16 +277,16 @@ class FlightLogger:
                 pass
         self._w, self._closing = None, False
 
-    def outputs(self, outs, t_sim: float) -> None:
-        """What the vehicle is about to send, ``(link, message)``: every broadcast STATUSTEXT goes into the log; once
-        disarmed, the log ends here, before any client can hear of the disarm (and list the log)."""
-        for link, msg in outs:
-            if link is None and msg.get_type() == "STATUSTEXT":
-                text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else str(msg.text)
+    def before_send(self, said, t_sim: float) -> None:
+        """Called before the vehicle sends a batch, with what it announced in it (typed events: each
+        :class:`~fahex_sitl.mavlink.messages.StatusText` goes into the log); once disarmed, the log ends here, before
+        any client can hear of the disarm (and list the log)."""
+        for ev in said:
+            if isinstance(ev, StatusText):
                 if self._w is None:
-                    self._pending = self._pending[-7:] + [(int(msg.severity), text.rstrip("\0"), t_sim)]
+                    self._pending = self._pending[-7:] + [(int(ev.severity), ev.text, t_sim)]
                 else:
-                    self.statustext(int(msg.severity), text.rstrip("\0"), t_sim)
+                    self.statustext(int(ev.severity), ev.text, t_sim)
         if self._w is not None and not self.ap.armed:
             try:
                 self._sample(t_sim)      # the on-change topics record the disarm

@@ -1,8 +1,14 @@
 """The MAVLink command protocol, with no vehicle knowledge: COMMAND_LONG and COMMAND_INT in, one COMMAND_ACK out.
 
-:class:`CommandServer` is given a table ``MAV_CMD → handler``; a handler gets the normalised :class:`Command`, the
-wall time and the link index, and returns ``(verdict, extra)``: ``verdict`` has ``result`` (a ``MAV_RESULT``) and
-``text``, ``extra`` is a list of :class:`Out` to send after the ACK. The server (docs/mavlink.md, "Commands"):
+:class:`CommandServer` normalises, de-duplicates and acknowledges; whoever owns it executes. Two ways to use it:
+
+- :meth:`~CommandServer.receive` then :meth:`~CommandServer.answer`: the owner gets the normalised :class:`Command`
+  (or the ACK of a retry), executes it with its own handlers and hands the verdict back for the ACK;
+- :meth:`~CommandServer.handle`, given a table ``MAV_CMD → handler`` at construction: a handler gets the
+  :class:`Command`, the wall time and the link index, and returns ``(verdict, extra)``.
+
+A verdict has ``result`` (a ``MAV_RESULT``) and ``text``; ``extra`` is a list of :class:`Out` to send after the ACK.
+The server (docs/mavlink.md, "Commands"):
 
 - answers every command with exactly one COMMAND_ACK addressed to the sender, on the link it came on, at once;
 - answers a command it has no handler for with ``MAV_RESULT_UNSUPPORTED``;
@@ -29,10 +35,10 @@ from typing import Any, Callable, NamedTuple
 from pymavlink.dialects.v20 import common as mavlink
 
 from ..mission.items import INT32_MAX
-from .mission_server import statustext_msg
+from .messages import Announcements
 
 __all__ = ["Out", "Command", "CommandServer", "Handler", "DUPLICATE_WINDOW_S", "DUPLICATE_WINDOW_INT_S",
-           "RELATIVE_FRAMES", "GLOBAL_FRAMES", "REQUEST_COMMANDS", "finite"]
+           "RELATIVE_FRAMES", "GLOBAL_FRAMES", "REQUEST_COMMANDS", "finite", "ack_msg", "refusal_text", "MALFORMED"]
 
 C = mavlink
 #: How long a COMMAND_LONG retry (``confirmation > 0``) is recognised as one (s).
@@ -109,52 +115,84 @@ def _bits(v: float) -> int:
         return -1
 
 
+def _key(cmd: Command) -> tuple:
+    return (cmd.src, cmd.command, cmd.frame, tuple(_bits(v) for v in cmd.p))
+
+
+def refusal_text(cmd: Command, err: Exception) -> str:
+    """The reason given when a handler raised on malformed parameters (the command is DENIED)."""
+    return f"Command {cmd.command}: {err}"
+
+
+#: What a handler may raise on malformed parameters: the command is refused, the vehicle keeps flying.
+MALFORMED = (ValueError, OverflowError, TypeError)
+
+
 class CommandServer:
-    """De-duplication, dispatch and acknowledgement of commands (module docstring).
+    """De-duplication and acknowledgement of commands, and dispatch to a handler table (module docstring).
 
     Parameters
     ----------
-    handlers : ``MAV_CMD → handler``; the table is :attr:`handlers` and may be extended after construction.
+    handlers : ``MAV_CMD → handler`` for :meth:`handle` (none: the owner executes, :meth:`receive` / :meth:`answer`).
     counters : where ``commands``, ``commands_duplicate`` and ``commands_unsupported`` are counted.
     always_served : commands never answered from the duplicate cache.
     stamp : applied to every message the server makes (the ACK, the STATUSTEXT) before it is returned: a component
         other than the autopilot marks its messages as its own with it.
+    announce : keeps the verdict texts the server broadcasts (default: its own).
     """
 
-    def __init__(self, handlers: dict[int, Handler], counters: Counter | None = None, *,
-                 always_served: frozenset[int] = REQUEST_COMMANDS, stamp: Callable[[Any], Any] = lambda m: m):
-        self.handlers = handlers
+    def __init__(self, handlers: dict[int, Handler] | None = None, counters: Counter | None = None, *,
+                 always_served: frozenset[int] = REQUEST_COMMANDS, stamp: Callable[[Any], Any] = lambda m: m,
+                 announce: Announcements | None = None):
+        self.handlers = {} if handlers is None else handlers
         self.counters = Counter() if counters is None else counters
         self.always_served = frozenset(always_served)
         self.stamp = stamp
+        self.announce = Announcements() if announce is None else announce
         self._cache: dict[tuple, tuple[float, int]] = {}   # key → (wall time, result)
 
-    def handle(self, msg: Any, now: float, link: int) -> list[Out]:
-        """One COMMAND_LONG / COMMAND_INT (already known to be addressed to us) → the ACK and what follows it."""
+    def receive(self, msg: Any, now: float, link: int) -> tuple[Command, list[Out] | None]:
+        """One COMMAND_LONG / COMMAND_INT (already known to be addressed to us): ``(command, None)`` to execute, or
+        ``(command, [the first ACK])`` for a retry of one answered within the duplicate window."""
         cmd = Command.of(msg)
         self.counters["commands"] += 1
-        key = (cmd.src, cmd.command, cmd.frame, tuple(_bits(v) for v in cmd.p))
-        cached = self._cache.get(key)
+        cached = self._cache.get(_key(cmd))
         if cached is not None and self._is_retry(cmd, now - cached[0]):
             self.counters["commands_duplicate"] += 1
-            return [Out(link, self.stamp(ack_msg(cmd, cached[1])))]
-        handler = self.handlers.get(cmd.command)
-        if handler is None:
-            self.counters["commands_unsupported"] += 1
-            return [Out(link, self.stamp(ack_msg(cmd, C.MAV_RESULT_UNSUPPORTED)))]
-        try:
-            verdict, extra = handler(cmd, now, link)
-            result, text = int(verdict.result), verdict.text
-        except (ValueError, OverflowError, TypeError) as err:   # malformed parameters: refuse, never crash
-            result, text, extra = C.MAV_RESULT_DENIED, f"Command {cmd.command}: {err}", []
+            return cmd, [Out(link, self.stamp(ack_msg(cmd, cached[1])))]
+        return cmd, None
+
+    def unsupported(self, cmd: Command, link: int) -> list[Out]:
+        """The ACK of a command nobody executes (``MAV_RESULT_UNSUPPORTED``, not cached)."""
+        self.counters["commands_unsupported"] += 1
+        return [Out(link, self.stamp(ack_msg(cmd, C.MAV_RESULT_UNSUPPORTED)))]
+
+    def answer(self, cmd: Command, result: int, text: str, now: float, link: int) -> list[Out]:
+        """The ACK of an executed command and, with a ``text``, its STATUSTEXT (WARNING for a refusal, INFO
+        otherwise); the result is kept for retries."""
         if len(self._cache) > _CACHE_PRUNE_AT:
             self._cache = {k: v for k, v in self._cache.items() if now - v[0] <= DUPLICATE_WINDOW_S}
-        self._cache[key] = (now, result)
+        self._cache[_key(cmd)] = (now, int(result))
         out = [Out(link, self.stamp(ack_msg(cmd, result)))]
         if text:
             severity = C.MAV_SEVERITY_INFO if result == C.MAV_RESULT_ACCEPTED else C.MAV_SEVERITY_WARNING
-            out.append(Out(None, self.stamp(statustext_msg(text, severity))))
-        return out + list(extra)
+            out.append(Out(None, self.stamp(self.announce.say(text, severity))))
+        return out
+
+    def handle(self, msg: Any, now: float, link: int) -> list[Out]:
+        """One command, executed by the handler table: the ACK and what follows it."""
+        cmd, replay = self.receive(msg, now, link)
+        if replay is not None:
+            return replay
+        handler = self.handlers.get(cmd.command)
+        if handler is None:
+            return self.unsupported(cmd, link)
+        try:
+            verdict, extra = handler(cmd, now, link)
+            result, text = int(verdict.result), verdict.text
+        except MALFORMED as err:   # malformed parameters: refuse, never crash
+            result, text, extra = C.MAV_RESULT_DENIED, refusal_text(cmd, err), []
+        return self.answer(cmd, result, text, now, link) + list(extra)
 
     def _is_retry(self, cmd: Command, age_s: float) -> bool:
         if cmd.command in self.always_served:

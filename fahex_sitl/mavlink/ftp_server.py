@@ -39,7 +39,7 @@ from typing import Any, Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-__all__ = ["FtpServer", "FtpError", "px4_crc32", "MAX_DATA", "OP", "ERR"]
+__all__ = ["FtpServer", "FtpError", "px4_crc32", "unavailable", "ftp_message", "MAX_DATA", "OP", "ERR"]
 
 MAX_DATA = 239
 _HDR = struct.Struct("<HBBBBBBI")
@@ -318,6 +318,17 @@ def _pack(seq: int, session: int, opcode: int, req_opcode: int, offset: int, dat
     data = bytes(data)[:MAX_DATA]
     return _HDR.pack(seq & 0xFFFF, session & 0xFF, opcode, len(data), req_opcode & 0xFF, int(burst_complete), 0,
                      offset & 0xFFFFFFFF) + data.ljust(MAX_DATA, b"\0")
+
+
+def unavailable(payload: bytes) -> bytes | None:
+    """The NAK of a vehicle that serves no files, for a request ``payload``: OpenFileRO ``FileNotFound``, anything
+    else ``UnknownCommand`` (MAVProxy then falls back to PARAM_REQUEST_LIST at once); None for a payload too short
+    to hold a header."""
+    if len(payload) < _HDR.size:
+        return None
+    seq, session, opcode = struct.unpack_from("<HBB", payload, 0)
+    err = ERR["FileNotFound"] if opcode == OP["OpenFileRO"] else ERR["UnknownCommand"]
+    return _pack(seq + 1, session, OP["NAK"], opcode, 0, bytes([err]))
 
 
 def ftp_message(payload: bytes, target: tuple[int, int]) -> Any:

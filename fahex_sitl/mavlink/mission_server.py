@@ -46,11 +46,11 @@ Addressing
     Requests are accepted when ``target_system`` is ours or 0 and ``target_component`` is ours or 0
     (MAVProxy sends its first messages to 0:0); anything else is ignored.
 
-Executor hooks: :attr:`MissionServer.mission` (the current flight plan, which the executor reads),
-:meth:`MissionServer.attach_executor` (from then on the executor owns the current item: :attr:`current_seq` reads it
-and a ``MISSION_SET_CURRENT`` reaches it only through ``on_current``), :attr:`MissionServer.mission_version`
-(incremented whenever a plan is replaced or cleared), the ``on_change`` and ``on_current`` callbacks, and the
-:attr:`mission_state`/:attr:`mission_mode` attributes the executor keeps up to date for ``MISSION_CURRENT``.
+Storage: the plans, the current item and the mission state live in a
+:class:`~fahex_sitl.mission.store.MissionStore` (given, or the server's own): an accepted upload or a clear replaces
+a plan there, ``MISSION_CURRENT`` reports the progress kept there (whoever executes the mission writes it), and
+``MISSION_SET_CURRENT`` sets the store's current item. The texts sent (STATUSTEXT) are kept as said in
+:attr:`MissionServer.announce`.
 
 Note: pymavlink 2.4.50's ``common`` has no ``opaque_id`` fields (MISSION_COUNT/ACK) nor ``mission_id`` in
 MISSION_CURRENT; we do not support plan-change detection (which the devguide makes optional).
@@ -67,42 +67,14 @@ from ..mission.items import (
     DEFAULT_MAX_ITEMS, MISSION_TYPES, Mission, MissionItem, MissionItemError, ValidationResult, check_item,
     item_from_message,
 )
+from ..mission.store import MissionStore
+from .messages import Announcements, mission_current_msg
 
-__all__ = ["MissionServer", "mission_current_msg", "statustext_msg", "MISSION_MODE_ACTIVE", "MISSION_MODE_SUSPENDED"]
+__all__ = ["MissionServer"]
 
 Peer = tuple[int, int]
 _MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 _MAX_SNAPSHOTS = 8
-#: ``MISSION_CURRENT.mission_mode``: 1 = in a mode that executes the mission, 2 = suspended (any other mode).
-MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED = 1, 2
-
-
-def statustext_msg(text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> mavlink.MAVLink_statustext_message:
-    """A ``STATUSTEXT`` (text truncated to the 50 characters of the field)."""
-    return mavlink.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:50])
-
-
-def mission_current_msg(seq: int, total: int, mission_state: int | None = None,
-                        mission_mode: int = MISSION_MODE_SUSPENDED) -> mavlink.MAVLink_mission_current_message:
-    """A ``MISSION_CURRENT`` with the MAVLink 2 extensions ``total``, ``mission_state`` and ``mission_mode``, as the
-    MAVLink spec defines them (docs/mavlink.md, "MISSION_CURRENT").
-
-    Parameters
-    ----------
-    seq : current item; clamped to ``0 … total−1`` (keep ``seq < total``); 0 without a mission.
-    total : number of items in the flight plan; sent as ``UINT16_MAX`` (65535) when there is none (the spec's
-        "no mission on the vehicle"; 0 would mean "not supported").
-    mission_state : ``MISSION_STATE`` (UNKNOWN 0, NO_MISSION 1, NOT_STARTED 2, ACTIVE 3, PAUSED 4, COMPLETE 5);
-        default NO_MISSION when ``total == 0``, else NOT_STARTED.
-    mission_mode : :data:`MISSION_MODE_ACTIVE` (1) in mission mode, :data:`MISSION_MODE_SUSPENDED` (2) otherwise
-        (0 = unknown).
-    """
-    total = max(0, min(int(total), 0xFFFE))
-    if mission_state is None:
-        mission_state = mavlink.MISSION_STATE_NO_MISSION if total == 0 else mavlink.MISSION_STATE_NOT_STARTED
-    seq = 0 if total <= 0 else max(0, min(int(seq), total - 1))
-    return mavlink.MAVLink_mission_current_message(seq, total if total > 0 else 0xFFFF, mission_state,
-                                                   mission_mode)
 
 
 @dataclass
@@ -135,14 +107,13 @@ class MissionServer:
     item_timeout_s : time before a pending ``MISSION_REQUEST_INT`` is re-sent (devguide: 250 ms).
     max_retries : re-sends before the upload is cancelled (devguide: 5).
     download_timeout_s : idle time after which a download snapshot is dropped.
-    on_change : called as ``on_change(mission_type, plan)`` after a plan is replaced or cleared.
-    on_current : called as ``on_current(seq)`` after the current item changes (not on a new plan).
+    store : where the plans and the mission's progress live (default: a store of the server's own).
+    announce : keeps the texts the server sends (default: its own).
     """
 
     def __init__(self, sysid: int = 1, compid: int = 1, *, max_items: int = DEFAULT_MAX_ITEMS,
                  item_timeout_s: float = 0.25, max_retries: int = 5, download_timeout_s: float = 5.0,
-                 on_change: Callable[[int, Mission], None] | None = None,
-                 on_current: Callable[[int], None] | None = None):
+                 store: MissionStore | None = None, announce: Announcements | None = None):
         if not (1 <= sysid <= 255 and 0 <= compid <= 255):
             raise ValueError(f"bad MAVLink address {sysid}:{compid}")
         self.sysid = sysid
@@ -151,17 +122,8 @@ class MissionServer:
         self.item_timeout_s = float(item_timeout_s)
         self.max_retries = int(max_retries)
         self.download_timeout_s = float(download_timeout_s)
-        self.on_change = on_change
-        self.on_current = on_current
-        #: ``MISSION_STATE`` reported in MISSION_CURRENT; set by the executor (reset here on a new plan).
-        self.mission_state: int = mavlink.MISSION_STATE_NO_MISSION
-        #: ``MISSION_CURRENT.mission_mode``: 1 in mission mode, 2 otherwise (set by the executor).
-        self.mission_mode: int = MISSION_MODE_SUSPENDED
-        #: Incremented each time any plan is replaced or cleared.
-        self.mission_version: int = 0
-        self._plans: dict[int, Mission] = {t: Mission((), t) for t in MISSION_TYPES}
-        self._current_seq = 0          # the current item while no executor is attached
-        self._executor = None          # owns the current item once attached (``current_seq`` attribute)
+        self.store = MissionStore() if store is None else store
+        self.announce = Announcements() if announce is None else announce
         self._upload: _Upload | None = None
         self._last_upload: tuple[Peer, int, int] | None = None  # (peer, mission_type, count) of the last accept
         self._snapshots: dict[tuple[int, int, int], _Snapshot] = {}
@@ -183,21 +145,21 @@ class MissionServer:
     @property
     def mission(self) -> Mission:
         """The stored flight plan (``MAV_MISSION_TYPE_MISSION``)."""
-        return self._plans[_MISSION]
+        return self.store.mission
 
     def plan(self, mission_type: int) -> Mission:
         """The stored plan of a type (MISSION, FENCE or RALLY)."""
-        return self._plans[mission_type]
+        return self.store.plan(mission_type)
 
     @property
     def current_seq(self) -> int:
-        """Index of the current flight-plan item (0 when the plan is empty): the attached executor's."""
-        return self._executor.current_seq if self._executor is not None else self._current_seq
+        """Index of the current flight-plan item (0 when the plan is empty), as the store has it."""
+        return self.store.current_seq
 
-    def attach_executor(self, executor) -> None:
-        """Let ``executor`` (anything with a ``current_seq``) own the current item; this server then only reports
-        it, and forwards ``MISSION_SET_CURRENT`` to ``on_current``."""
-        self._executor = executor
+    @property
+    def mission_version(self) -> int:
+        """Incremented each time any plan is replaced or cleared (the store's version)."""
+        return self.store.version
 
     @property
     def upload_in_progress(self) -> bool:
@@ -207,11 +169,12 @@ class MissionServer:
     def mission_current(self, seq: int | None = None) -> mavlink.MAVLink_mission_current_message:
         """``MISSION_CURRENT`` for the stored plan, to stream at ~1 Hz (``seq``: announce that item instead of the
         current one, e.g. each item an executor passed through within one update)."""
-        seq = self.current_seq if seq is None else seq
-        return mission_current_msg(seq, len(self.mission), self.mission_state, self.mission_mode)
+        st = self.store
+        seq = st.current_seq if seq is None else seq
+        return mission_current_msg(seq, len(st.mission), st.mission_state, st.mission_mode)
 
     def set_current(self, seq: int) -> tuple[bool, list]:
-        """Make ``seq`` the current item (``MISSION_SET_CURRENT``); with an executor attached, ``on_current`` tells it.
+        """Make ``seq`` the store's current item (``MISSION_SET_CURRENT``).
 
         Returns
         -------
@@ -220,13 +183,8 @@ class MissionServer:
         """
         n = len(self.mission)
         if not (0 <= seq < n):
-            text = f"Set current: item {seq} not in mission ({n} items)"
-            return False, [statustext_msg(text)]
-        changed = seq != self.current_seq
-        if self._executor is None:
-            self._current_seq = int(seq)
-        if changed and self.on_current is not None:
-            self.on_current(int(seq))
+            return False, [self.announce.say(f"Set current: item {seq} not in mission ({n} items)")]
+        self.store.current_seq = int(seq)
         return True, [self.mission_current(seq)]
 
     def set_plan(self, plan: Mission) -> tuple[ValidationResult, list]:
@@ -272,7 +230,7 @@ class MissionServer:
             else:
                 self._upload = None
                 out.append(self._ack(up.peer, mavlink.MAV_MISSION_OPERATION_CANCELLED, up.mission_type))
-                out.append(statustext_msg(f"Mission upload timed out at item {len(up.items)}/{up.count}"))
+                out.append(self.announce.say(f"Mission upload timed out at item {len(up.items)}/{up.count}"))
         for key in [k for k, s in self._snapshots.items() if now_s - s.last_s > self.download_timeout_s]:
             del self._snapshots[key]
         return out
@@ -298,23 +256,15 @@ class MissionServer:
         sees its own new plan; other peers keep theirs.
         """
         mt = plan.mission_type
-        self._plans[mt] = plan
+        self.store.replace(plan, current_seq)
         if peer is not None:
             self._snapshots.pop((peer[0], peer[1], mt), None)
-        self.mission_version += 1
         self._last_upload = None
-        if mt == _MISSION:
-            self._current_seq = current_seq if 0 <= current_seq < len(plan) else 0
-            self.mission_state = (mavlink.MISSION_STATE_NOT_STARTED if len(plan)
-                                  else mavlink.MISSION_STATE_NO_MISSION)
-        if self.on_change is not None:
-            self.on_change(mt, plan)     # an attached executor starts the new plan here
         return [self.mission_current()] if mt == _MISSION else []
 
     def _reject(self, up: _Upload, result: int, reason: str) -> list:
         self._upload = None
-        return [self._ack(up.peer, result, up.mission_type),
-                statustext_msg(f"Mission rejected: {reason}")]
+        return [self._ack(up.peer, result, up.mission_type), self.announce.say(f"Mission rejected: {reason}")]
 
     # --- handlers -----------------------------------------------------------------------------------------------
     def _on_count(self, msg: Any, peer: Peer, now_s: float) -> list:
@@ -329,7 +279,7 @@ class MissionServer:
         if count > self.max_items:
             self._upload = None
             return [self._ack(peer, mavlink.MAV_MISSION_NO_SPACE, mt),
-                    statustext_msg(f"Mission rejected: {count} items, max {self.max_items}")]
+                    self.announce.say(f"Mission rejected: {count} items, max {self.max_items}")]
         if count == 0:
             self._upload = None
             out = self._install(Mission((), mt), peer=peer)
@@ -351,7 +301,7 @@ class MissionServer:
             if up.retries > self.max_retries:
                 self._upload = None
                 return [self._ack(up.peer, mavlink.MAV_MISSION_OPERATION_CANCELLED, up.mission_type),
-                        statustext_msg(f"Mission upload cancelled: item {len(up.items)} never came")]
+                        self.announce.say(f"Mission upload cancelled: item {len(up.items)} never came")]
             up.deadline_s = now_s + self.item_timeout_s
             return [self._request(up)]
         try:
@@ -381,7 +331,7 @@ class MissionServer:
         mt = getattr(msg, "mission_type", _MISSION)
         if mt not in MISSION_TYPES:
             return [self._ack(peer, mavlink.MAV_MISSION_UNSUPPORTED, mt)]
-        plan = self._plans[mt]
+        plan = self.store.plan(mt)
         key = (peer[0], peer[1], mt)
         self._snapshots.pop(key, None)
         if len(self._snapshots) >= _MAX_SNAPSHOTS:
@@ -399,12 +349,12 @@ class MissionServer:
             snap.last_s = now_s
             plan = snap.plan
         else:
-            plan = self._plans[mt]
+            plan = self.store.plan(mt)
         seq = int(msg.seq)
         if seq >= len(plan):
             return [self._ack(peer, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)]
         item = plan[seq]
-        current = int(mt == _MISSION and plan is self.mission and seq == self._current_seq)
+        current = int(mt == _MISSION and plan is self.mission and seq == self.store.current_seq)
         if msg.get_type() == "MISSION_REQUEST_INT":
             return [item.to_mission_item_int(peer[0], peer[1], current)]
         return [item.to_mission_item(peer[0], peer[1], current)]

@@ -25,13 +25,25 @@ import struct
 import time
 from typing import Callable
 
-__all__ = ["SIGNING_EPOCH_UNIX", "NEW_STREAM_WINDOW", "signing_timestamp", "stamp_outgoing", "SignatureVerifier"]
+__all__ = ["SIGNING_EPOCH_UNIX", "NEW_STREAM_WINDOW", "signing_timestamp", "stamp_outgoing", "SignatureVerifier",
+           "signing_key"]
 
 #: 2015-01-01 00:00:00 UTC, the epoch of signing timestamps.
 SIGNING_EPOCH_UNIX = 1420070400.0
 #: How far (10 µs units: one minute) a new stream's first timestamp may lag the local time.
 NEW_STREAM_WINDOW = 6_000_000
 _TS = struct.Struct("<IH")      # the 48-bit timestamp: low 32 bits, high 16 bits
+
+
+def signing_key(text: str) -> bytes:
+    """A 32-byte key from 64 hex digits, or SHA-256 of a passphrase (as MAVProxy's ``signing setup``)."""
+    t = text.strip()
+    if len(t) == 64:
+        try:
+            return bytes.fromhex(t)
+        except ValueError:
+            pass
+    return hashlib.sha256(t.encode()).digest()
 
 
 def signing_timestamp(unix_s: float | None = None) -> int:

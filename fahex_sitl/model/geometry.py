@@ -14,15 +14,35 @@ model, the allocation and the attainable-set analysis.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
-from .vehicle import VehicleConfig
-
 __all__ = [
-    "RotorGeometry", "rotor_geometry", "effectiveness_matrix", "hover_thrusts", "hover_wrench",
+    "Airframe", "RotorGeometry", "rotor_geometry", "effectiveness_matrix", "hover_thrusts", "hover_wrench",
     "axis_range", "lateral_force_polygon", "attainable_polytope",
 ]
+
+
+class Airframe(Protocol):
+    """What the geometry reads of a vehicle: a :class:`~fahex_sitl.model.vehicle.VehicleConfig` (its ``geometry``
+    and ``rotors`` sections, its weight in N and its rotor thrust bounds in N). The vehicle's own checks use this
+    module, so it names the interface, not the class."""
+
+    @property
+    def geometry(self) -> Any: ...
+
+    @property
+    def rotors(self) -> Any: ...
+
+    @property
+    def weight(self) -> float: ...
+
+    @property
+    def f_min(self) -> float: ...
+
+    @property
+    def f_max(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -43,7 +63,7 @@ class RotorGeometry:
     torque_ratio: float
 
 
-def rotor_geometry(vehicle: VehicleConfig) -> RotorGeometry:
+def rotor_geometry(vehicle: Airframe) -> RotorGeometry:
     """Positions, thrust directions and spins of the six rotors (docs/vehicle.md §2)."""
     g = vehicle.geometry
     i = np.arange(6)
@@ -55,28 +75,28 @@ def rotor_geometry(vehicle: VehicleConfig) -> RotorGeometry:
     return RotorGeometry(pos, direction, np.asarray(g.spin, dtype=float), vehicle.rotors.k_q / vehicle.rotors.k_t)
 
 
-def effectiveness_matrix(vehicle: VehicleConfig) -> np.ndarray:
+def effectiveness_matrix(vehicle: Airframe) -> np.ndarray:
     """M (6×6): body wrench ``[F_x, F_y, F_z, τ_x, τ_y, τ_z]`` (N, N m) per rotor thrust ``f_i`` (N), Eq. (16)."""
     rg = rotor_geometry(vehicle)
     torque = np.cross(rg.position, rg.direction) - (rg.spin * rg.torque_ratio)[:, None] * rg.direction
     return np.vstack([rg.direction.T, torque.T])
 
 
-def hover_wrench(vehicle: VehicleConfig) -> np.ndarray:
+def hover_wrench(vehicle: Airframe) -> np.ndarray:
     """Body wrench at hover: ``[0, 0, −m g, 0, 0, 0]`` (FRD: upward force is −z; docs/vehicle.md §1)."""
     return np.array([0.0, 0.0, -vehicle.weight, 0.0, 0.0, 0.0])
 
 
-def hover_thrusts(vehicle: VehicleConfig) -> np.ndarray:
+def hover_thrusts(vehicle: Airframe) -> np.ndarray:
     """Rotor thrusts (N) that produce the hover wrench exactly, ``M⁻¹ [0, 0, −mg, 0, 0, 0]``."""
     return np.linalg.solve(effectiveness_matrix(vehicle), hover_wrench(vehicle))
 
 
-def _bounds(vehicle: VehicleConfig) -> tuple[float, float]:
+def _bounds(vehicle: Airframe) -> tuple[float, float]:
     return vehicle.f_min, vehicle.f_max
 
 
-def axis_range(vehicle: VehicleConfig, axis: int, base: np.ndarray | None = None) -> tuple[float, float]:
+def axis_range(vehicle: Airframe, axis: int, base: np.ndarray | None = None) -> tuple[float, float]:
     """Range of wrench component ``axis`` attainable with the other five held at ``base`` (default: hover).
 
     Because M is invertible, ``f = M⁻¹ (base + t e_axis)`` is affine in t and the rotor bounds give an interval.
@@ -98,7 +118,7 @@ def axis_range(vehicle: VehicleConfig, axis: int, base: np.ndarray | None = None
     return (float(tmin), float(tmax)) if tmin <= tmax else (np.nan, np.nan)
 
 
-def _halfspaces(vehicle: VehicleConfig, free_axes: tuple[int, ...], base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _halfspaces(vehicle: Airframe, free_axes: tuple[int, ...], base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Inequalities ``A x ≤ b`` on the free wrench axes x, with the other axes held at ``base``."""
     m_inv = np.linalg.inv(effectiveness_matrix(vehicle))
     w0 = np.asarray(base, dtype=float).copy()
@@ -111,7 +131,7 @@ def _halfspaces(vehicle: VehicleConfig, free_axes: tuple[int, ...], base: np.nda
     return a, b
 
 
-def lateral_force_polygon(vehicle: VehicleConfig, base: np.ndarray | None = None) -> np.ndarray:
+def lateral_force_polygon(vehicle: Airframe, base: np.ndarray | None = None) -> np.ndarray:
     """Vertices (k×2, N, counter-clockwise) of the attainable lateral force set (F_x, F_y) at ``base``.
 
     Default base is hover: ``F_z = −m g`` and zero torque. At β = 20° this is a triangle (docs/vehicle.md §2).
@@ -140,7 +160,7 @@ def _polygon_from_halfspaces(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return pts[order]
 
 
-def attainable_polytope(vehicle: VehicleConfig, kind: str = "moment", base: np.ndarray | None = None) -> np.ndarray:
+def attainable_polytope(vehicle: Airframe, kind: str = "moment", base: np.ndarray | None = None) -> np.ndarray:
     """Vertices (k×3) of an attainable set, with the complementary wrench held at ``base``.
 
     ``kind="force"``: forces ``F`` with zero torque (Fig. 7 of the paper); ``kind="moment"``: torques ``τ`` with the

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError, from_mapping, load_yaml, spec, to_mapping
+from .geometry import effectiveness_matrix
 
 __all__ = [
     "RotorConfig", "GeometryConfig", "AeroConfig", "PayloadConfig", "SensorConfig", "LimitsConfig",
@@ -110,8 +111,6 @@ class VehicleConfig:
     limits: LimitsConfig = dataclasses.field(default_factory=LimitsConfig)
 
     def validate(self) -> None:
-        from .geometry import effectiveness_matrix  # local: geometry imports this module
-
         ixx, iyy, izz = self.inertia
         # Principal moments of a rigid body obey the triangle inequality.
         if ixx + iyy < izz or iyy + izz < ixx or izz + ixx < iyy:

@@ -1,7 +1,8 @@
 """Speed and endurance figures, measured as a user would see them (printed, never asserted on in tests).
 
-- :mod:`.bench`: the physics and the closed loop in this process, and :func:`~.bench.run_benchmarks`, behind
-  ``fahex-sitl bench`` (every figure a median of several runs with its min and max, :func:`~.bench.spread`);
+- :mod:`.suite`: :func:`~.suite.run_benchmarks`, behind ``fahex-sitl bench`` (every figure a median of several
+  runs with its min and max, :func:`~.bench.spread`);
+- :mod:`.bench`: the physics and the closed loop in this process;
 - :mod:`.bench_sitl`: the SITL daemon from a ground station over loopback UDP (upload, command round trips,
   telemetry rates, real-time factor, vehicles at 1×);
 - :mod:`.campaign`: the campaign engine (``fahex-sitl bench --campaign``);

@@ -1,4 +1,5 @@
-"""Benchmarks behind ``fahex-sitl bench``: figures printed, never asserted on wall-clock time in tests.
+"""The in-process benchmarks of ``fahex-sitl bench`` (:mod:`.suite` runs them with the SITL's, :mod:`.bench_sitl`):
+figures printed, never asserted on wall-clock time in tests.
 
 Every figure is the median of several runs (:data:`RUNS`, at least 5) and comes with the smallest and largest run
 beside it, as ``NAME`` (median), ``NAME_min`` and ``NAME_max``: on a machine shared with other jobs one run may
@@ -12,7 +13,7 @@ import time
 
 import numpy as np
 
-__all__ = ["RUNS", "spread", "bench_rk4", "bench_closed_loop", "closed_loop_rtf", "run_benchmarks"]
+__all__ = ["RUNS", "spread", "bench_rk4", "bench_design", "bench_closed_loop", "closed_loop_rtf"]
 
 RUNS = 5
 
@@ -103,21 +104,4 @@ def bench_closed_loop(seconds: float = 120.0, runs: int = RUNS) -> dict:
     out = {}
     for label, payload in (("rtf", False), ("rtf_payload", True)):
         out.update(spread(label, [closed_loop_rtf(seconds, payload) for _ in range(runs)]))
-    return out
-
-
-def run_benchmarks(quick: bool = False, design: bool = False, sitl: bool = True) -> dict:
-    """All benchmark figures as one flat mapping."""
-    steps = 20_000 if quick else 200_000
-    out: dict = {"runs": RUNS}
-    out.update(bench_rk4(payload=False, steps=steps))
-    r = bench_rk4(payload=True, steps=steps)
-    out.update({k.replace("rk4_", "rk4_payload_"): v for k, v in r.items() if k.startswith("rk4_us_per_step")})
-    out.update(bench_closed_loop(seconds=20.0 if quick else 120.0))
-    if sitl:
-        from .bench_sitl import run_sitl_benchmarks
-
-        out.update(run_sitl_benchmarks(quick=quick))
-    if design:
-        out.update(bench_design())
     return out

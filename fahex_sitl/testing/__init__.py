@@ -196,7 +196,7 @@ class Sitl:
         if home is not None:
             args.append(f"--home={_home_arg(home)}")
         if signing_key is not None:
-            from ..sitl.process.run_args import signing_key as derive_key
+            from ..mavlink.signing import signing_key as derive_key
 
             if isinstance(signing_key, (bytes, bytearray)):
                 if len(signing_key) != 32:

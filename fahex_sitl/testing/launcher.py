@@ -4,9 +4,10 @@ A fresh ``fahex-sitl run`` process spends about 1.7 s of CPU before it flies: Py
 pymavlink's imports, numba's first dispatch (its registries, and SciPy's BLAS for its check) and loading the flight
 code from numba's cache. A test suite that starts a vehicle per test pays that every time. The :class:`Launcher`
 pays it once: it is one helper process that imports the ``run`` stack, loads the flight code, and then forks a child
-for each command it is asked to start. The child runs ``fahex_sitl.cli.main`` with the command line, in the
-caller's working directory and environment, with the caller's standard streams, exactly as ``fahex-sitl ARGS`` would;
-only the start-up work is already done. Its exit status, signals and streams are those of a process of the caller's
+for each command it is asked to start. The child runs the ``fahex-sitl`` program (its console-script entry point,
+as the installed script runs it: :func:`program`) with the command line, in the caller's working directory and
+environment, with the caller's standard streams, exactly as ``fahex-sitl ARGS`` would; only the start-up work is
+already done. Its exit status, signals and streams are those of a process of the caller's
 (:class:`LaunchedProcess` has ``subprocess.Popen``'s ``pid``, ``poll``, ``wait``, ``send_signal``, ``terminate``,
 ``kill``, ``returncode``, ``stdout`` and ``stderr``).
 
@@ -25,9 +26,12 @@ child ends.
 from __future__ import annotations
 
 import atexit
+import functools
+import importlib.metadata
 import io
 import json
 import os
+import runpy
 import select
 import signal
 import socket
@@ -36,7 +40,7 @@ import sys
 import threading
 import time
 import traceback
-from typing import IO, Sequence
+from typing import IO, Callable, Sequence
 
 __all__ = ["Launcher", "LaunchedProcess", "default_launcher", "fork_enabled", "launcher_for"]
 
@@ -286,8 +290,9 @@ def _warm_up() -> None:
 
     from pymavlink import mavutil  # noqa: F401
 
-    from .. import cli  # noqa: F401
     from ..sitl.process import daemon  # noqa: F401
+
+    program()
     from ..sitl.process.stack import build_stack
 
     with tempfile.TemporaryDirectory(prefix="fahex_launcher_") as tmp:
@@ -318,9 +323,7 @@ def _child(request: dict, fds: list[int], sock: socket.socket) -> None:
         sys.stderr = io.TextIOWrapper(io.FileIO(2, "w", closefd=False), errors="backslashreplace",
                                       line_buffering=True)
         sys.argv = list(request["argv"])
-        from ..cli import main
-
-        code = _exit_code(main, sys.argv[1:])
+        code = _exit_code(program(), sys.argv[1:])
     except BaseException:       # noqa: BLE001 - the child must never return into the launcher's loop
         traceback.print_exc()
         code = 1
@@ -331,6 +334,23 @@ def _child(request: dict, fds: list[int], sock: socket.socket) -> None:
             sys.stderr.flush()
         finally:
             os._exit(code)
+
+
+@functools.cache
+def program() -> Callable[[list[str]], object]:
+    """The ``fahex-sitl`` program's ``main(argv)``: the console-script entry point of the installed distribution
+    (what the ``fahex-sitl`` script runs), or, from a source tree that was never installed, what
+    ``python -m fahex_sitl.cli`` runs. A launcher starts the program as a process starter does, by its name."""
+    found = importlib.metadata.entry_points(group="console_scripts", name="fahex-sitl")
+    for ep in found:
+        return ep.load()
+
+    def as_module(args: list[str]) -> object:
+        sys.argv[1:] = args
+        runpy.run_module("fahex_sitl.cli", run_name="__main__", alter_sys=True)
+        return 0
+
+    return as_module
 
 
 def _exit_code(main, args: list[str]) -> int:

@@ -1,4 +1,15 @@
-"""The autopilot, one module per role (:mod:`.facade` composes them into :class:`Autopilot`)."""
+"""The SITL's autopilot: the vehicle's behaviour, one module per role (:mod:`.facade` composes them into
+:class:`Autopilot`).
+
+Roles: :mod:`.commander` (modes, arming), :mod:`.setpoints` (the one writer of the closed loop's command vector),
+:mod:`.land_detector`, :mod:`.nav_tasks`, :mod:`.mission` (the executor, flying the plan of the mission store),
+:mod:`.offboard` (typed setpoints and attitude targets, and their flight math), :mod:`.failsafe`, :mod:`.guided`,
+the task modes (:mod:`.flight_tasks`), and the local frame (:mod:`.geo`) and geofence (:mod:`.geofence`) they fly
+in. Commands are typed method calls returning a verdict; what happened comes back as events.
+
+Imports neither :mod:`fahex_sitl.sitl.vehicle` nor :mod:`fahex_sitl.sitl.process`: only what lies below the SITL
+(the closed loop, the model, the control layouts, the mission store, PX4's mode numbers).
+"""
 
 from ...mavlink.px4_modes import (  # noqa: F401
     MANUAL_MODES, MODE_CODES, FlightMode, base_mode_flags, mode_from_custom_mode, mode_from_px4, px4_custom_mode,

@@ -1,7 +1,7 @@
 """What the autopilot's roles hand each other and the MAVLink side: command verdicts, events, the state snapshot.
 
 Commands return a :class:`Verdict` (a ``MAV_RESULT`` and a reason); what happened is an :data:`Event` (status texts,
-items reached, mode and arming changes) collected by an :class:`EventLog` that the MAVLink side drains and turns
+:class:`~fahex_sitl.mavlink.messages.StatusText`, items reached, mode and arming changes) collected by an :class:`EventLog` that the MAVLink side drains and turns
 into messages. :class:`VehicleState` is the perfect state estimate at one update.
 """
 
@@ -13,6 +13,7 @@ from typing import NamedTuple, Union
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from ...mavlink.messages import StatusText
 from ...mavlink.px4_modes import FlightMode
 
 __all__ = ["Verdict", "OK", "denied", "rejected", "StatusText", "ItemReached", "CurrentItem", "ModeChanged",
@@ -42,14 +43,6 @@ def denied(text: str) -> Verdict:
 
 def rejected(text: str) -> Verdict:
     return Verdict(M.MAV_RESULT_TEMPORARILY_REJECTED, text)
-
-
-@dataclass(frozen=True)
-class StatusText:
-    """A message for the operator (STATUSTEXT)."""
-
-    text: str
-    severity: int = M.MAV_SEVERITY_INFO
 
 
 @dataclass(frozen=True)

@@ -24,16 +24,17 @@ from ...mission.items import Mission
 from ...model import layout as L
 from ...model.battery import Battery
 from ...model.rotation import quat_to_euler
-from ..vehicle import attitude_offboard as AO
-from .geo import LocalFrame
+from ...mission.store import MissionStore
+from ...sim.layout import ST_ON_GROUND
 from . import failsafe as FS, guided
 from .commander import Commander
 from .events import OK, EventLog, Verdict, VehicleState, denied, rejected
 from .flight_tasks import make_tasks
+from .geo import LocalFrame
 from .land_detector import LandDetector
 from .mission import MissionExecutor
 from .nav_tasks import HoldTask, LandTask, RtlTask, TakeoffTask
-from .offboard import OffboardTask, PositionSetpoint
+from .offboard import AttitudeTarget, OffboardTask, PositionSetpoint
 from .setpoints import Setpoints
 from .sim_params import sync_world
 
@@ -50,12 +51,16 @@ class Autopilot:
     loop : the closed loop to drive (must be at rest on the ground at the start).
     params : parameter store (:func:`fahex_sitl.sitl.vehicle.params.build_param_store`); read at every update.
     frame : local tangent plane at the start position (the NED origin).
+    missions : the mission store the vehicle's plans are uploaded into (the mission server writes it); None: a
+        store of the autopilot's own, whose plan :meth:`set_mission` installs.
     """
 
-    def __init__(self, loop, params: ParamStore, frame: LocalFrame):
+    def __init__(self, loop, params: ParamStore, frame: LocalFrame, missions: MissionStore | None = None):
         self.loop = loop
         self.params = params
         self.frame = frame
+        self._own_store = missions is None
+        self.missions = MissionStore() if missions is None else missions
         self.events = EventLog()
         self.setpoints = Setpoints(loop, params)
         self.detector = LandDetector(self.events)
@@ -126,16 +131,11 @@ class Autopilot:
         roll, pitch, yaw = quat_to_euler(qw, qx, qy, qz)
         return VehicleState(float(self.loop.t), y[L.POS], y[L.VEL], (qw, qx, qy, qz), roll, pitch,
                             yaw, y[L.OMEGA], y[L.ROTOR], self.loop.out[CL.O_F:CL.O_F + 6].copy(),
-                            bool(self.loop.stats[4]))
+                            bool(self.loop.stats[ST_ON_GROUND]))
 
     def drain_events(self) -> list:
         """Events produced by commands since the last call (update() drains them too)."""
         return self.events.drain()
-
-    def attach_mission_server(self, server) -> None:
-        """Execute the plan stored by ``server`` (a MissionServer), which then reports this executor's current
-        item."""
-        self.executor.attach(server)
 
     # ---- commands ------------------------------------------------------------------------------------------------
     def set_mode(self, mode: FlightMode) -> Verdict:
@@ -179,8 +179,14 @@ class Autopilot:
         return self.set_mode(FlightMode.RTL)
 
     def set_mission(self, mission: Mission) -> None:
-        """A new plan replaced the stored one (the MAVLink side calls this after an upload, clear or preload)."""
-        self.executor.plan_changed(mission)
+        """A new flight plan: installed in the autopilot's own store, or, with a shared store, the one just
+        installed there (the MAVLink side calls this after an upload, clear or preload; any other plan is a
+        ValueError: plans are installed in the store)."""
+        if mission is not self.missions.mission:
+            if not self._own_store:
+                raise ValueError("the plan belongs to the mission store: install it there (MissionServer.set_plan)")
+            self.missions.replace(mission)
+        self.executor.plan_changed()
 
     def set_current(self, seq: int, reset: bool = False) -> Verdict:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT (:meth:`.mission.MissionExecutor.set_current`)."""
@@ -209,37 +215,13 @@ class Autopilot:
 
     # ---- offboard ------------------------------------------------------------------------------------------------
     def offboard_setpoint(self, wall: float, sp: PositionSetpoint) -> None:
-        """A typed offboard position/velocity setpoint (:mod:`.offboard`)."""
+        """A typed offboard position/velocity setpoint (:mod:`.offboard`; decoded from SET_POSITION_TARGET_* by
+        :mod:`fahex_sitl.sitl.vehicle.offboard_messages`)."""
         self.offboard.position(wall, sp)
 
-    def offboard_attitude(self, wall: float, tgt: AO.AttitudeTarget) -> None:
-        """A typed attitude target (:func:`fahex_sitl.sitl.vehicle.attitude_offboard.parse` reads SET_ATTITUDE_TARGET)."""
+    def offboard_attitude(self, wall: float, tgt: AttitudeTarget) -> None:
+        """A typed attitude target (:mod:`fahex_sitl.sitl.vehicle.offboard_messages` reads SET_ATTITUDE_TARGET)."""
         self.offboard.attitude(wall, tgt)
-
-    def position_target(self, wall: float, frame: int, type_mask: int, pos, vel, yaw: float,
-                        yaw_rate: float) -> bool:
-        """SET_POSITION_TARGET_LOCAL_NED (pos in m) or, already converted to local NED, _GLOBAL_INT, as the MAVLink
-        side passes it: decoded by :func:`fahex_sitl.sitl.vehicle.offboard_messages.decode_position_target`. Returns False
-        if the setpoint is dropped (frame not supported, a used field not finite)."""
-        from ..vehicle.offboard_messages import decode_position_target
-        sp = decode_position_target(frame, type_mask, pos, vel, yaw, yaw_rate, here=self.state.pos_ned,
-                                    heading=self.state.yaw)
-        if sp is None:
-            return False
-        self.offboard.position(wall, sp)
-        return True
-
-    def attitude_target(self, wall: float, type_mask: int, q, body_yaw_rate: float, thrust: float = math.nan,
-                        body_rates=(math.nan, math.nan), thrust_body=None) -> bool:
-        """SET_ATTITUDE_TARGET as the MAVLink side passes it, decoded by :func:`fahex_sitl.sitl.vehicle.attitude_offboard.parse`
-        (attitude or body rates, collective or 3D body thrust). Returns False when the target is invalid (dropped)."""
-        tilt = math.radians(float(self.params["MPC_TILTMAX_AIR"]))
-        tgt = AO.parse(type_mask, q, body_rates, body_yaw_rate, thrust, thrust_body, tilt, self.offboard.att)
-        if tgt is None:
-            return False
-        if tgt is not AO.NOTHING:
-            self.offboard.attitude(wall, tgt)
-        return True
 
     # ---- failsafe inputs -----------------------------------------------------------------------------------------
     def gcs_heartbeat(self, wall: float) -> None:
@@ -311,6 +293,3 @@ class Autopilot:
         task = self.tasks[self.mode]
         self.detector.update_state(task.taking_off, task.landing)
         return self.drain_events()
-
-    # ---- the names older callers use ----------------------------------------------------------------------------
-    _att = property(lambda self: self.offboard.att, doc="The latest attitude target (offboard).")

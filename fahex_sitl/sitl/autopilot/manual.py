@@ -31,8 +31,8 @@ import math
 from pymavlink.dialects.v20 import common as mavlink
 
 from ...mavlink.px4_modes import MANUAL_MODES, FlightMode
-from ..vehicle import attitude_offboard as AO
 from .failsafe import FailsafeAction
+from .offboard import hover_thrust, max_thrust
 from .task import FlightTask
 
 __all__ = ["Sticks", "ManualTask", "expo_deadzone"]
@@ -246,9 +246,9 @@ class ManualTask(FlightTask):
         p = ap.params
         s = (thr + 1.0) / 2.0
         lo, hi = float(p["MPC_MANTHR_MIN"]), float(p["MPC_THR_MAX"])
-        hover = AO.hover_thrust(ap.loop)
+        hover = hover_thrust(ap.loop)
         t = lo + (hover - lo) * 2.0 * s if s < 0.5 else hover + (hi - hover) * 2.0 * (s - 0.5)
-        ap.setpoints.direct_force(fz=-t * AO.max_thrust(ap.loop))
+        ap.setpoints.direct_force(fz=-t * max_thrust(ap.loop))
 
     def _yaw(self, y: float) -> None:
         ap = self.ap

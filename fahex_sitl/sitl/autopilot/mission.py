@@ -1,8 +1,8 @@
 """The mission executor (AUTO.MISSION, PX4 semantics; seq 0 is a real item).
 
-It owns ``current_seq`` and the mission state, and reads the plan from the mission server it is attached to
-(:class:`~fahex_sitl.mavlink.mission_server.MissionServer`, which reads ``current_seq`` back from here); a stand-alone
-autopilot keeps the plan it was last given.
+It flies the flight plan of the autopilot's mission store (:class:`~fahex_sitl.mission.store.MissionStore`, which
+the mission protocol server writes the plans into) and keeps the mission's progress there: ``current_seq`` and the
+mission state. It keeps no copy of either.
 
 NAV_TAKEOFF (vertical climb; reached at altitude), NAV_WAYPOINT (acceptance radius param2, 0 → NAV_ACC_RAD; altitude
 acceptance NAV_MC_ALT_RAD; heading param4, NaN keeps the heading, else the item waits until within 10°; hold param1
@@ -65,10 +65,7 @@ class MissionExecutor(FlightTask):
 
     def __init__(self, ap):
         super().__init__(ap)
-        self._server = None
-        self._own_plan = Mission()
-        self.current_seq = 0
-        self.mission_state = M.MISSION_STATE_NO_MISSION
+        self.store = ap.missions
         self._last_seq: int | None = None      # MISSION_START param2
         self._jumps: dict[int, int] = {}
         self._item: _ItemRun | None = None
@@ -76,24 +73,32 @@ class MissionExecutor(FlightTask):
         self._takeoff_z = 0.0
 
     # ---- the plan ------------------------------------------------------------------------------------------------
-    def attach(self, server) -> None:
-        """Read the plan from ``server`` (a MissionServer) from now on; it reads ``current_seq`` from here."""
-        self._server = server
-        server.attach_executor(self)
-        self.plan_changed(server.mission)
-
     @property
     def mission(self) -> Mission:
-        """The flight plan being executed (the mission server's, when attached)."""
-        return self._server.mission if self._server is not None else self._own_plan
+        """The flight plan being executed (the store's)."""
+        return self.store.mission
 
-    def plan_changed(self, plan: Mission) -> None:
-        """A new plan replaced the stored one (an upload, clear or preload)."""
-        if self._server is not None:
-            if plan is not self._server.mission:
-                raise ValueError("the plan belongs to the mission server: install it there (set_plan)")
-        else:
-            self._own_plan = plan
+    @property
+    def current_seq(self) -> int:
+        """The current item (kept in the store)."""
+        return self.store.current_seq
+
+    @current_seq.setter
+    def current_seq(self, seq: int) -> None:
+        self.store.current_seq = int(seq)
+
+    @property
+    def mission_state(self) -> int:
+        """``MISSION_STATE`` (kept in the store)."""
+        return self.store.mission_state
+
+    @mission_state.setter
+    def mission_state(self, state: int) -> None:
+        self.store.mission_state = int(state)
+
+    def plan_changed(self) -> None:
+        """A new plan replaced the store's (an upload, clear or preload): start over on it."""
+        plan = self.mission
         self.current_seq = 0
         self._jumps = {}
         self._last_seq = None

@@ -2,11 +2,15 @@
 
 A :class:`PositionSetpoint` is already in absolute local NED (the MAVLink side resolves the frame and the
 ``type_mask``, :mod:`fahex_sitl.sitl.vehicle.offboard_messages`): per axis group position, else velocity, else hold.
-Accelerations are ignored (the cascade takes no acceleration feed-forward). An
-:class:`~fahex_sitl.sitl.vehicle.attitude_offboard.AttitudeTarget` (attitude or body rates with collective or body thrust;
-without thrust, roll and pitch are held **independently of position**: fully actuated, the position loop keeps
-working with lateral force) lapses after COM_OF_LOSS_T without a new one. Entry is DENIED unless setpoints are
-arriving (one within :data:`SETPOINT_FRESH_S`); without any for COM_OF_LOSS_T the vehicle goes to Hold.
+Accelerations are ignored (the cascade takes no acceleration feed-forward). An :class:`AttitudeTarget` (attitude or
+body rates with collective or body thrust; without thrust, roll and pitch are held **independently of position**:
+fully actuated, the position loop keeps working with lateral force) lapses after COM_OF_LOSS_T without a new one.
+Entry is DENIED unless setpoints are arriving (one within :data:`SETPOINT_FRESH_S`); without any for COM_OF_LOSS_T the
+vehicle goes to Hold.
+
+Thrust is normalised to the largest collective thrust the six rotors make (:func:`max_thrust`), as PX4 normalises
+its thrust setpoint; ``MPC_THR_HOVER`` publishes the hover value (:func:`hover_thrust`). Body rates move the roll and
+pitch target at every autopilot update (:func:`integrate_rates`: the cascade's inner loop takes angles, not rates).
 """
 
 from __future__ import annotations
@@ -16,12 +20,14 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
+import numpy as np
+
 from ...mavlink.px4_modes import FlightMode
-from ..vehicle.attitude_offboard import AttitudeTarget, integrate_rates, max_thrust
 from .events import denied
 from .task import FlightTask
 
-__all__ = ["PositionSetpoint", "OffboardTask", "SETPOINT_FRESH_S"]
+__all__ = ["PositionSetpoint", "AttitudeTarget", "NOTHING", "OffboardTask", "SETPOINT_FRESH_S", "max_thrust",
+           "hover_thrust", "integrate_rates", "clip"]
 
 M = mavlink
 SETPOINT_FRESH_S = 0.5    # wall s: an offboard setpoint this recent means "streaming" (entry condition)
@@ -40,6 +46,46 @@ class PositionSetpoint:
     accel: tuple[float, float, float] | None = None
     yaw: float | None = None
     yaw_rate: float | None = None
+
+
+@dataclass
+class AttitudeTarget:
+    """The latest attitude target (mutable: body rates move it)."""
+
+    roll: float | None                # rad; None (as decoded): keep the roll and pitch flown
+    pitch: float | None               # rad
+    yaw: float | None                 # rad; None: yaw-rate mode
+    yaw_rate: float                   # rad/s (yaw-rate mode)
+    rates: tuple[float, float] | None = None    # body roll, pitch rates (rad/s) integrated into roll/pitch
+    thrust: np.ndarray | None = None  # normalised body thrust FRD; None: the position loops keep the height
+
+
+#: A target that changes nothing (everything ignored).
+NOTHING = AttitudeTarget(0.0, 0.0, None, 0.0)
+
+
+def max_thrust(loop) -> float:
+    """Largest collective (body −z) thrust of the healthy rotors at their upper bound, N: thrust 1.0."""
+    return float(-(loop.m_nominal[2] * loop.ub).sum())
+
+
+def hover_thrust(loop) -> float:
+    """Normalised collective thrust that carries the vehicle's weight (PX4's ``MPC_THR_HOVER``)."""
+    return float(loop.vehicle.mass * loop.vehicle.gravity / max_thrust(loop))
+
+
+def clip(a: float, lim: float) -> float:
+    """``a`` limited to ``[-lim, lim]``."""
+    return min(max(a, -lim), lim)
+
+
+def integrate_rates(tgt: AttitudeTarget, dt: float, tilt_max: float) -> None:
+    """Move the roll/pitch target by the body rates over ``dt`` simulated seconds (near level, body and Euler rates
+    agree)."""
+    if tgt.rates is None:
+        return
+    tgt.roll = clip(tgt.roll + tgt.rates[0] * dt, tilt_max)
+    tgt.pitch = clip(tgt.pitch + tgt.rates[1] * dt, tilt_max)
 
 
 class OffboardTask(FlightTask):
@@ -66,7 +112,11 @@ class OffboardTask(FlightTask):
             self.enter()
 
     def attitude(self, wall: float, tgt: AttitudeTarget) -> None:
-        """A new attitude target (applied at once in Offboard, armed)."""
+        """A new attitude target (applied at once in Offboard, armed); one without roll and pitch keeps the ones of
+        the last target (level without one)."""
+        if tgt.roll is None or tgt.pitch is None:
+            prev = self.att
+            tgt.roll, tgt.pitch = (prev.roll, prev.pitch) if prev is not None else (0.0, 0.0)
         self.att = tgt
         self.att_wall = wall
         if self.ap.mode == FlightMode.OFFBOARD and self.ap.armed:

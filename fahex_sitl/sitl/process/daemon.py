@@ -1,20 +1,21 @@
 """``fahex-sitl run``: the SITL daemon — serves one vehicle's stack on its UDP links, at the pace of its clock.
 
 One process = one vehicle: the stack of :func:`~.stack.build_stack` (the closed loop — physics 1 kHz, cascade
-500 Hz —, the :class:`~.autopilot.Autopilot` and the :class:`~.mavlink_vehicle.MavlinkVehicle` protocol state
-machine) on the UDP links of :mod:`.links`, laid out from the command line by :mod:`.run_args` (PX4 SITL ports).
+500 Hz —, the :class:`~fahex_sitl.sitl.autopilot.Autopilot` and the
+:class:`~fahex_sitl.sitl.vehicle.mavlink_vehicle.MavlinkVehicle` protocol state machine) on the UDP links of
+:mod:`.links`, laid out from the command line by :mod:`.run_args` (PX4 SITL ports).
 Every link sends to its fixed remote (if any) and to the peers heard on it, from one socket; each link has its own
 telemetry schedule and parameter stream.
 
 The loop
     Handle what arrived on the sockets, advance the closed loop by one compiled call of up to 4–40 ms of simulated
-    time when the :class:`~.clock.Pacer` says it is due (``--speedup N``: N × wall clock, ArduPilot's sleep-debt
+    time when the :class:`~.pacer.Pacer` says it is due (``--speedup N``: N × wall clock, ArduPilot's sleep-debt
     pacing; ``--speedup 0``: as fast as possible), run the autopilot's Python logic at :data:`AUTOPILOT_HZ` of
     simulated time (and at least every 20 ms of wall time), run the protocol timers and encode the telemetry that
     is due, then sleep in ``select`` until the next chunk or telemetry message is due or a datagram arrives. While
     the loop has no time to sleep (as fast as possible, or behind), the sockets are checked with one ``select``
     every 0.5 ms of wall time and the protocol timers run every 1 ms, rather than at every call. All MAVLink timing
-    is on the wall clock (:class:`~.clock.BootClock`); physics rates never change.
+    is on the wall clock (:class:`~fahex_sitl.sitl.vehicle.clock.BootClock`); physics rates never change.
 Robustness
     A datagram is parsed on its own (:meth:`.links.UdpLink.parse`); bad CRCs, garbage and unknown message ids are
     counted and dropped; an exception while handling one message is printed and counted, never fatal.
@@ -23,11 +24,13 @@ Logs
     flushed after every loop iteration so that a killed process leaves a readable file.
     ``--log-dir DIR`` (default ``log``, as PX4 SITL's ``rootfs/log``): a PX4 ULog flight log per arm → disarm
     (:mod:`fahex_sitl.logging.flight_log`), listed and downloaded with LOG_REQUEST_LIST / LOG_REQUEST_DATA and
-    served over MAVFTP (:mod:`.file_services`; ``SDLOG_MODE`` -1 turns the logs off).
+    served over MAVFTP (:mod:`fahex_sitl.sitl.vehicle.file_services`; ``SDLOG_MODE`` -1 turns the logs off). The
+    flight log takes the texts the vehicle announced (typed events, not the packets) before each batch goes out.
 Console
-    Every broadcast STATUSTEXT (arming, modes, takeoff, landing, failsafes, failures, refusals) and every
-    MISSION_ITEM_REACHED is printed on stderr with the simulated time, as PX4's console does; ``--quiet`` silences
-    these lines with the start-up and summary ones. On a cold numba cache, "compiling the flight code, once: ~N s".
+    Every text the vehicle broadcasts (arming, modes, takeoff, landing, failsafes, failures, refusals), every
+    mission item reached and the lift-off are printed on stderr with the simulated time, as PX4's console does
+    (:mod:`.console`, from the announced events); ``--quiet`` silences these lines with the start-up and summary
+    ones. On a cold numba cache, "compiling the flight code, once: ~N s".
 Stopping
     SIGINT/SIGTERM, ``--duration S`` (wall seconds) or ``--sim-duration S`` (simulated seconds) end the loop
     cleanly: logs closed, a summary line on stderr (``--stats-json PATH`` writes it as JSON). A numerically
@@ -38,6 +41,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
 import time
 import traceback
@@ -47,15 +51,17 @@ from pathlib import Path
 from typing import Any
 
 from ...control.layout import O_REF_POS
-from ..vehicle.clock import BootClock, Pacer, chunk_ticks
+from ..vehicle.clock import BootClock
+from .console import Console
 from .links import open_links, ready as ready_sockets
+from .pacer import Pacer, chunk_ticks
 from .run_args import DaemonConfig
 from .tlog import Tlogs
 
 # numpy, pymavlink, numba and the engine are imported when a daemon is built, so that registering the ``run``
 # sub-command costs the other commands nothing.
 
-__all__ = ["SitlDaemon", "RunSummary", "AUTOPILOT_HZ"]
+__all__ = ["SitlDaemon", "RunSummary", "AUTOPILOT_HZ", "run_daemon"]
 
 _MAX_SLEEP_S = 0.02
 #: Simulated-time rate of the autopilot's Python logic (modes, mission, failsafes, land detector, battery). PX4 runs
@@ -67,7 +73,6 @@ _AP_WALL_S = 0.02       # ... and at least this often on the wall clock (speed-u
 _POLL_S = 0.0005        # wall seconds between two socket polls while the loop runs without sleeping
 _TIMERS_S = 0.001       # wall seconds between two runs of the protocol timers when nothing else is due
 _RERUN_PERIOD_S = 0.04  # wall seconds between live rerun frames (25 Hz)
-_SEVERITY = {0: "EMERG", 1: "ALERT", 2: "CRIT", 3: "ERROR", 4: "WARN", 5: "NOTICE", 6: "INFO", 7: "DEBUG"}
 
 
 @dataclass
@@ -116,6 +121,7 @@ class SitlDaemon:
         self.clock = clock or BootClock()
         self.log = (lambda *a: None) if cfg.quiet else (lambda *a: print("fahex-sitl:", *a, file=sys.stderr,
                                                                           flush=True))
+        self.console = Console(cfg.quiet)
         self.links: list = []
 
         def bind() -> None:     # after every input was checked, before the (long) first compile
@@ -138,7 +144,6 @@ class SitlDaemon:
         if cfg.signing is not None:
             for ln in self.links:
                 ln.set_signing(cfg.signing)
-        self.mav.on_dropped = self._console   # events during an injected MAVLink signal loss still reach the console
         self.pacer = Pacer(float(self.params["SIM_SPEEDUP"]))
         self.chunk = chunk_ticks(self.pacer.speedup, self.loop.dt)
         self.tlogs = Tlogs(cfg.tlog, cfg.tlog_per_link, [ln.cfg.name for ln in self.links], self.clock.unix_usec)
@@ -152,36 +157,20 @@ class SitlDaemon:
         if self._stop is None:
             self._stop = reason
 
-    def _console(self, outs: list) -> None:
-        """Flight events on stderr, as PX4's console shows them, with the simulated time: every broadcast STATUSTEXT
-        (arming, modes, takeoff, landing, failsafes, failures, refusals), every MISSION_ITEM_REACHED, and the lift-off
-        (the landed state turning to TAKEOFF)."""
-        if self.cfg.quiet:
-            return
-        for link_index, msg in outs:
-            kind = msg.get_type()
-            if link_index is not None or kind not in ("STATUSTEXT", "MISSION_ITEM_REACHED", "EXTENDED_SYS_STATE"):
-                continue
-            if kind == "EXTENDED_SYS_STATE":    # broadcast only when the landed state changes
-                if msg.landed_state != 3:       # MAV_LANDED_STATE_TAKEOFF (landing has its own STATUSTEXT)
-                    continue
-                level, text = "INFO", "Takeoff detected"
-            elif kind == "STATUSTEXT":
-                text = msg.text.decode("ascii", "replace") if isinstance(msg.text, bytes) else str(msg.text)
-                level = _SEVERITY.get(int(msg.severity), "INFO")
-                text = text.rstrip("\0")
-            else:
-                level, text = "INFO", f"Mission item {msg.seq} reached"
-            print(f"fahex-sitl: {level:<5} [{self.loop.t:8.2f} s] {text}", file=sys.stderr, flush=True)
-
     def _log_line(self, text: str) -> None:
         """A flight-log line on the console (PX4: ``INFO [logger] ...``), with the simulated time."""
-        if not self.cfg.quiet:
-            print(f"fahex-sitl: INFO  [{self.loop.t:8.2f} s] {text}", file=sys.stderr, flush=True)
+        self.console.line(self.loop.t, text)
+
+    def _announced(self, outs: list) -> None:
+        """What the vehicle announced since the last call (its texts, items reached, the lift-off) on the console,
+        and into the flight log before ``outs`` go out (also while the MAVLink signal is lost and nothing goes)."""
+        said = self.mav.take_announcements()
+        if said:
+            self.console.show(said, self.loop.t)
+        if said or outs:
+            self.flight_log.before_send(said, self.loop.t)
 
     def _dispatch(self, outs: list, now: float) -> None:
-        self._console(outs)
-        self.flight_log.outputs(outs, self.loop.t)
         logged: dict[bytes, int] = {}   # packets of this batch in the tlog (without seq, checksum) -> their link
         for link_index, msg in outs:
             targets = self.links if link_index is None else (self.links[link_index],)
@@ -232,6 +221,7 @@ class SitlDaemon:
                         self.counters["handler_errors"] += 1
                         self._show_error(f"while handling {kind}:\n{traceback.format_exc()}")
                         continue
+                    self._announced(outs)
                     self._dispatch(outs, now)
 
     def _setup_signing(self, msg: Any) -> None:
@@ -340,6 +330,7 @@ class SitlDaemon:
             self.counters["loop_errors"] += 1
             self._show_error(f"in the vehicle loop:\n{traceback.format_exc()}")
             outs = []
+        self._announced(outs)
         if outs:
             self._dispatch(outs, now)
         st.spent["mavlink_out"] += pc() - t0
@@ -414,3 +405,20 @@ class SitlDaemon:
         counters["startup_s"] = self._startup_s
         counters["flight_log_errors"] = self.flight_log.errors
         return counters
+
+
+def run_daemon(cfg: DaemonConfig) -> int:
+    """``fahex-sitl run``: build the daemon, run it until SIGINT/SIGTERM, ``--duration`` or ``--sim-duration``;
+    the exit status (1 when the simulation diverged, else 0)."""
+    daemon = SitlDaemon(cfg)
+
+    def on_signal(signum, _frame):
+        daemon.request_stop(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        summary = daemon.run()
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return 1 if summary.reason == "diverged" else 0

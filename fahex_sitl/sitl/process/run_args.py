@@ -15,19 +15,19 @@ Every mistake is a :class:`~fahex_sitl.config.ConfigError` of one line, found be
 from __future__ import annotations
 
 import argparse
-import hashlib
 import math
-import signal
 import socket
 from dataclasses import dataclass
 from pathlib import Path
 
+from ...argtypes import seed_int
 from ...config import ConfigError
+from ...mavlink.signing import signing_key
 from .addresses import parse_hostport
 from ..autopilot.geo import DEFAULT_HOME, GeoPoint, parse_home
 from .links import LinkConfig
 
-__all__ = ["DaemonConfig", "add_run_parser", "config_from_args", "cmd_run", "signing_key", "GCS_LOCAL_BASE",
+__all__ = ["DaemonConfig", "add_run_parser", "config_from_args", "GCS_LOCAL_BASE",
            "GCS_REMOTE", "API_LOCAL_BASE", "API_REMOTE_BASE"]
 
 GCS_LOCAL_BASE, GCS_REMOTE = 18570, 14550
@@ -63,17 +63,6 @@ class DaemonConfig:
         return self.instance + 1
 
 
-def signing_key(text: str) -> bytes:
-    """A 32-byte key from 64 hex digits, or SHA-256 of a passphrase (as MAVProxy's ``signing setup``)."""
-    t = text.strip()
-    if len(t) == 64:
-        try:
-            return bytes.fromhex(t)
-        except ValueError:
-            pass
-    return hashlib.sha256(t.encode()).digest()
-
-
 def _signing_from_args(args) -> bytes | None:
     if args.signing_key is not None and args.signing_key_file is not None:
         raise ConfigError("--signing-key", "", "give --signing-key or --signing-key-file, not both")
@@ -93,7 +82,8 @@ def _signing_from_args(args) -> bytes | None:
 
 
 def add_run_parser(sub) -> argparse.ArgumentParser:
-    """Register ``fahex-sitl run`` on an argparse sub-parser collection."""
+    """Register ``fahex-sitl run``'s options on an argparse sub-parser collection; returns its parser (the caller
+    sets what runs it)."""
     p = sub.add_parser("run", help="run the SITL: a MAVLink vehicle on UDP (PX4 hexarotor)",
                        description="Run the simulated vehicle and serve MAVLink on UDP (PX4 ports by default).")
     p.add_argument("--vehicle", type=Path, default=None, help="vehicle YAML (default: the shipped one)")
@@ -129,8 +119,6 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
                    help="where the API link sends (default 127.0.0.1:14540+N)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter at start-up (repeatable), e.g. RTL_RETURN_ALT=15")
-    from ...cli import seed_int
-
     p.add_argument("--seed", type=seed_int, default=0, help="seed of sensor noise and turbulence (>= 0)")
     p.add_argument("--stats-json", type=Path, default=None, help="write the run summary as JSON at exit")
     p.add_argument("--quiet", action="store_true",
@@ -145,7 +133,6 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
                         "(MAV_CMD_DO_WINCH, WINCH_STATUS)")
     p.add_argument("--rerun", type=str, default=None, metavar="SINK",
                    help="live rerun view: 'spawn' (start a viewer), a rerun+http:// address, or FILE.rrd")
-    p.set_defaults(func=cmd_run)
     return p
 
 
@@ -205,22 +192,3 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
                         stats_json=args.stats_json, quiet=bool(args.quiet), rerun=args.rerun,
                         signing=_signing_from_args(args), payload=bool(getattr(args, "payload", False)),
                         log_dir=Path(args.log_dir))
-
-
-def cmd_run(args: argparse.Namespace) -> int:
-    """``fahex-sitl run``: build the daemon, run it until SIGINT/SIGTERM or ``--duration``."""
-    from .daemon import SitlDaemon
-
-    cfg = config_from_args(args)
-    daemon = SitlDaemon(cfg)
-
-    def on_signal(signum, _frame):
-        daemon.request_stop(signal.Signals(signum).name)
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        summary = daemon.run()
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
-    return 1 if summary.reason == "diverged" else 0

@@ -1,9 +1,9 @@
 """One vehicle's whole stack, without sockets or pacing: :func:`build_stack`.
 
-The closed loop (:class:`~.engine.ClosedLoop`, physics 1 kHz and cascade 500 Hz, rates and limits from the vehicle),
-the parameter store, the :class:`~.autopilot.Autopilot`, the payload's winch, the
-:class:`~.mavlink_vehicle.MavlinkVehicle` with its mission server, and (with a log directory) the PX4 ULog flight
-logger and the file services (log download, MAVFTP). ``fahex-sitl run`` (:mod:`.daemon`) serves this stack on its
+The closed loop (:class:`~fahex_sitl.sim.closed_loop.ClosedLoop`, physics 1 kHz and cascade 500 Hz, rates and limits
+from the vehicle), the parameter store, the mission store, the :class:`~fahex_sitl.sitl.autopilot.Autopilot`, the
+payload's winch, the :class:`~fahex_sitl.sitl.vehicle.mavlink_vehicle.MavlinkVehicle` with its mission server, and
+(with a log directory) the PX4 ULog flight logger and the file services (log download, MAVFTP). ``fahex-sitl run`` (:mod:`.daemon`) serves this stack on its
 UDP links at the pace of its clock; the in-process tests drive the very same objects on a fake clock.
 
 Every mistake in the input (an unknown or refused ``--param``, a bad mission file) raises
@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterable
 
 from ...config import ConfigError
-from ..vehicle.clock import BootClock
 from ..autopilot.geo import DEFAULT_HOME, GeoPoint, LocalFrame
+from ..vehicle.clock import BootClock
 
 if TYPE_CHECKING:   # for the annotations only: importing these compiles flight code
     from ...logging.flight_log import FlightLogger
@@ -30,8 +30,8 @@ if TYPE_CHECKING:   # for the annotations only: importing these compiles flight 
     from ...model.vehicle import VehicleConfig
     from ...sim.closed_loop import ClosedLoop
     from ...sim.options import EngineOptions
-    from ..vehicle.mavlink_vehicle import MavlinkVehicle
     from ..autopilot import Autopilot
+    from ..vehicle.mavlink_vehicle import MavlinkVehicle
     from ..vehicle.winch import Winch
 
 # numpy, numba and the engine are imported inside build_stack: this module is imported when the ``run``
@@ -114,11 +114,12 @@ def build_stack(*, vehicle=None, controllers: Path | None = None, home: GeoPoint
 
     from ...control.artifact import load_cascade
     from ...model.params import initial_state
+    from ...mission.store import MissionStore
     from ...model.vehicle import VehicleConfig, load_vehicle
     from ...sim.closed_loop import ClosedLoop
     from ...sim.options import EngineOptions
-    from ..vehicle.mavlink_vehicle import MavlinkVehicle
     from ..autopilot import Autopilot
+    from ..vehicle.mavlink_vehicle import MavlinkVehicle
 
     vehicle = vehicle if isinstance(vehicle, VehicleConfig) else load_vehicle(vehicle)
     lim = vehicle.limits
@@ -136,7 +137,7 @@ def build_stack(*, vehicle=None, controllers: Path | None = None, home: GeoPoint
                  log)
     loop = ClosedLoop(vehicle, cascade, opts, np.random.default_rng(seed), state=state, payload=payload)
     frame = LocalFrame(GeoPoint(home.lat_deg, home.lon_deg, home.alt_m))
-    autopilot = Autopilot(loop, store, frame)
+    autopilot = Autopilot(loop, store, frame, missions=MissionStore())   # the mission server writes the plans in
     clock = clock or BootClock()
     winch = None
     if payload:                 # the Sect. 5.1 payload and its winch (compid 169)
@@ -204,13 +205,13 @@ def file_services(autopilot, mav, params, log_dir: Path, sysid: int, announce: C
     from ...logging.flight_log import FlightLogger
     from ...mission.files import PlannedHome, format_plan
     from ..vehicle.file_services import FileServices, params_file
-    from ..vehicle.mavlink_vehicle import FLIGHT_SW_VERSION
+    from ..vehicle.producers import FLIGHT_SW_VERSION
 
     logger = FlightLogger(autopilot, params, log_dir, sw_version=FLIGHT_SW_VERSION, sysid=sysid, announce=announce)
 
     def plan() -> bytes:
         h = autopilot.home
-        return format_plan(mav.mission_server.mission, PlannedHome(h.lat_deg, h.lon_deg, h.alt_m)).encode()
+        return format_plan(autopilot.missions.mission, PlannedHome(h.lat_deg, h.lon_deg, h.alt_m)).encode()
 
     files = {"parameters.params": lambda: params_file(params, sysid), "mission.plan": plan}
     return logger, FileServices(log_dir, sysid, files=files,

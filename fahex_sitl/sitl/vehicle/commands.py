@@ -1,13 +1,26 @@
-"""The vehicle's commands: ``MAV_CMD_*`` → autopilot calls and telemetry requests (docs/mavlink.md, "Commands").
+"""The vehicle's commands: ``MAV_CMD_*`` → autopilot calls and telemetry requests (docs/mavlink.md, "Commands"), and
+the messages that are commands in all but name: SET_MODE, MISSION_SET_CURRENT and REQUEST_DATA_STREAM.
 
-:func:`command_table` gives the handlers :class:`~fahex_sitl.mavlink.command_server.CommandServer` dispatches to
-for a :class:`~fahex_sitl.sitl.vehicle.mavlink_vehicle.MavlinkVehicle`. Each handler reads the normalised command's
-parameters (NaN or out of range: the documented default or a refusal), calls the autopilot (or the link's telemetry
-schedule) and returns ``(Verdict, extra messages)``. Implemented: COMPONENT_ARM_DISARM (force 21196, QGC 2989),
-NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE (PX4 layout: p2 main, p3 sub),
-DO_REPOSITION, DO_CHANGE_SPEED, DO_SET_HOME, DO_SET_MISSION_CURRENT, INJECT_FAILURE
-(:mod:`~fahex_sitl.sitl.vehicle.failure_policy`), SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL, REQUEST_MESSAGE,
-REQUEST_AUTOPILOT_CAPABILITIES and GET_HOME_POSITION.
+:data:`COMMANDS` are the handlers of COMMAND_LONG / COMMAND_INT (the vehicle normalises, de-duplicates and
+acknowledges them with :class:`~fahex_sitl.mavlink.command_server.CommandServer`). Each handler is a function of the
+:class:`~.context.VehicleContext`: it reads the normalised command's parameters (NaN or out of range: the
+documented default or a refusal), calls the autopilot (or the link's telemetry schedule) and returns
+``(Verdict, extra messages)``. Implemented: COMPONENT_ARM_DISARM (force 21196, QGC 2989), NAV_TAKEOFF, NAV_LAND,
+NAV_RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE (PX4 layout: p2 main, p3 sub), DO_REPOSITION, DO_CHANGE_SPEED,
+DO_SET_HOME, DO_SET_MISSION_CURRENT, SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL, REQUEST_MESSAGE,
+REQUEST_AUTOPILOT_CAPABILITIES and GET_HOME_POSITION (INJECT_FAILURE: :mod:`.failure_policy`; DO_ORBIT:
+:mod:`.flight_mode_link`).
+
+SET_MODE
+    Decoded as PX4 ``custom_mode`` (main << 16 | sub << 24); never acknowledged (there is no ACK for it): the next
+    HEARTBEAT shows the mode. A refusal sends a STATUSTEXT with the reason.
+MISSION_SET_CURRENT
+    The current item of the flight plan, set through the autopilot's executor (which flies to it at once in Mission
+    mode); broadcast MISSION_CURRENT, or a STATUSTEXT for an item not in the plan (:func:`mission_set_current`, which
+    the vehicle calls with the other mission messages).
+REQUEST_DATA_STREAM
+    The legacy stream request, mapped to the message groups ArduPilot uses
+    (:data:`~.telemetry.DATA_STREAM_GROUPS`), on the link it came on.
 
 NAV_TAKEOFF param7 (docs/mavlink.md): NaN → MIS_TAKEOFF_ALT; COMMAND_INT with a relative frame → relative; a value
 above home's AMSL altitude → AMSL (PX4/QGC); otherwise relative (MAVProxy ``takeoff 10``), with a STATUSTEXT saying
@@ -17,54 +30,29 @@ so.
 from __future__ import annotations
 
 import math
-from functools import partial
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ...mavlink.command_server import Command, Handler, Out, finite
-from ...mavlink.mission_server import statustext_msg
+from ...mavlink.command_server import Command, Out, finite
+from ...mavlink.px4_modes import mode_from_custom_mode
 from ..autopilot import FORCE_ARM_MAGIC, FORCE_ARM_QGC, Verdict, mode_from_px4
+from .context import CommandHandler, MessageHandler, VehicleContext as Ctx
+from .telemetry import DATA_STREAM_GROUPS
 
-__all__ = ["command_table"]
+__all__ = ["COMMANDS", "MESSAGES", "mission_set_current", "takeoff_altitude"]
 
-C = mavlink
-
-
-def command_table(mv) -> dict[int, Handler]:
-    """``MAV_CMD → handler`` for the vehicle ``mv`` (a :class:`~fahex_sitl.sitl.vehicle.mavlink_vehicle.MavlinkVehicle`:
-    its ``ap``, ``params``, ``links``, ``failures`` and telemetry producers)."""
-    table = {
-        C.MAV_CMD_COMPONENT_ARM_DISARM: _arm,
-        C.MAV_CMD_NAV_TAKEOFF: _takeoff,
-        C.MAV_CMD_NAV_LAND: _land,
-        C.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda mv, c, now, ln: (mv.ap.rtl(), []),
-        C.MAV_CMD_MISSION_START: _mission_start,
-        C.MAV_CMD_DO_SET_MODE: _set_mode,
-        C.MAV_CMD_DO_REPOSITION: _reposition,
-        C.MAV_CMD_DO_CHANGE_SPEED: _change_speed,
-        C.MAV_CMD_DO_SET_HOME: _set_home,
-        C.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
-        C.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,
-        C.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,
-        C.MAV_CMD_REQUEST_MESSAGE: _request_message,
-        C.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda mv, c, now, ln: (Verdict(C.MAV_RESULT_ACCEPTED),
-                                                                          [Out(ln, mv.autopilot_version(now))]),
-        C.MAV_CMD_GET_HOME_POSITION: lambda mv, c, now, ln: (Verdict(C.MAV_RESULT_ACCEPTED),
-                                                             [Out(ln, mv.produce(C.MAVLINK_MSG_ID_HOME_POSITION,
-                                                                                 now))]),
-    }
-    handlers: dict[int, Handler] = {cmd: partial(f, mv) for cmd, f in table.items()}
-    handlers[C.MAV_CMD_INJECT_FAILURE] = mv.failures.inject
-    return handlers
+C = M = mavlink
+_ACCEPTED = Verdict(C.MAV_RESULT_ACCEPTED)
 
 
 # ---- flight ------------------------------------------------------------------------------------------------------
-def _arm(mv, c: Command, now: float, link: int):
+def _arm(ctx: Ctx, c: Command, now: float, link: int):
     p1, p2 = c.p[0], c.p[1]
     if p1 == 1.0:
-        return mv.ap.arm(force=p2 in (FORCE_ARM_MAGIC, FORCE_ARM_QGC)), []
+        return ctx.autopilot.arm(force=p2 in (FORCE_ARM_MAGIC, FORCE_ARM_QGC)), []
     if p1 == 0.0:
-        return mv.ap.disarm(force=p2 == FORCE_ARM_MAGIC), []
+        return ctx.autopilot.disarm(force=p2 == FORCE_ARM_MAGIC), []
     return Verdict(C.MAV_RESULT_DENIED, f"Arm/disarm: param1 {p1} must be 0 or 1"), []
 
 
@@ -87,24 +75,29 @@ def _yaw(c: Command) -> float | None:
     return math.radians(c.p[3]) if finite(c.p[3]) else None
 
 
-def _takeoff(mv, c: Command, now: float, link: int):
-    rel, note = takeoff_altitude(c, mv.ap.home.alt_m, float(mv.params["MIS_TAKEOFF_ALT"]))
-    v = mv.ap.takeoff(rel, _yaw(c))
-    extra = [Out(None, statustext_msg(note, C.MAV_SEVERITY_NOTICE))] if note and v.ok else []
+def _takeoff(ctx: Ctx, c: Command, now: float, link: int):
+    ap = ctx.autopilot
+    rel, note = takeoff_altitude(c, ap.home.alt_m, float(ctx.params["MIS_TAKEOFF_ALT"]))
+    v = ap.takeoff(rel, _yaw(c))
+    extra = [Out(None, ctx.announce.say(note, C.MAV_SEVERITY_NOTICE))] if note and v.ok else []
     return v, extra
 
 
-def _land(mv, c: Command, now: float, link: int):
-    return mv.ap.land(float(c.p[4]), float(c.p[5]), _yaw(c)), []
+def _land(ctx: Ctx, c: Command, now: float, link: int):
+    return ctx.autopilot.land(float(c.p[4]), float(c.p[5]), _yaw(c)), []
 
 
-def _mission_start(mv, c: Command, now: float, link: int):
+def _rtl(ctx: Ctx, c: Command, now: float, link: int):
+    return ctx.autopilot.rtl(), []
+
+
+def _mission_start(ctx: Ctx, c: Command, now: float, link: int):
     first = int(c.p[0]) if finite(c.p[0]) and c.p[0] >= 0 else 0
     last = int(c.p[1]) if finite(c.p[1]) and c.p[1] >= 0 else 0
-    return mv.ap.start_mission(first, last), []
+    return ctx.autopilot.start_mission(first, last), []
 
 
-def _set_mode(mv, c: Command, now: float, link: int):
+def _set_mode(ctx: Ctx, c: Command, now: float, link: int):
     base = int(c.p[0]) if finite(c.p[0]) else 0
     if not base & C.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
         return Verdict(C.MAV_RESULT_UNSUPPORTED, "Set mode: only PX4 custom modes are supported"), []
@@ -114,7 +107,7 @@ def _set_mode(mv, c: Command, now: float, link: int):
     if mode is None:
         return Verdict(C.MAV_RESULT_UNSUPPORTED, f"Set mode: PX4 mode {int(c.p[1])}.{int(c.p[2])} "
                                                   "not supported"), []
-    return mv.ap.set_mode(mode), []
+    return ctx.autopilot.set_mode(mode), []
 
 
 def _alt_z(ap, c: Command, alt: float) -> float | None:
@@ -126,63 +119,133 @@ def _alt_z(ap, c: Command, alt: float) -> float | None:
     return float(-(alt - ap.frame.origin.alt_m))
 
 
-def _reposition(mv, c: Command, now: float, link: int):
+def _reposition(ctx: Ctx, c: Command, now: float, link: int):
     lat, lon = float(c.p[4]), float(c.p[5])
     if not (finite(lat) and finite(lon)) or (lat == 0.0 and lon == 0.0):
         lat = lon = math.nan
     elif not (-90.0 < lat < 90.0 and -180.0 <= lon <= 180.0):
         return Verdict(C.MAV_RESULT_DENIED, "Reposition: position out of range"), []
     speed = float(c.p[0]) if finite(c.p[0]) else -1.0
-    return mv.ap.reposition(lat, lon, _alt_z(mv.ap, c, float(c.p[6])), _yaw(c), speed), []
+    ap = ctx.autopilot
+    return ap.reposition(lat, lon, _alt_z(ap, c, float(c.p[6])), _yaw(c), speed), []
 
 
-def _change_speed(mv, c: Command, now: float, link: int):
+def _change_speed(ctx: Ctx, c: Command, now: float, link: int):
     kind = int(c.p[0]) if finite(c.p[0]) else 1
-    return mv.ap.change_speed(kind, float(c.p[1])), []
+    return ctx.autopilot.change_speed(kind, float(c.p[1])), []
 
 
-def _set_home(mv, c: Command, now: float, link: int):
+def _set_home(ctx: Ctx, c: Command, now: float, link: int):
+    ap = ctx.autopilot
     if c.p[0] == 1.0:
-        return mv.ap.set_home_here(), []
+        return ap.set_home_here(), []
     lat, lon, alt = float(c.p[4]), float(c.p[5]), float(c.p[6])
     if not (finite(lat) and finite(lon) and finite(alt)):
         return Verdict(C.MAV_RESULT_DENIED, "Set home: position missing"), []
     if c.relative_alt:
-        alt += mv.ap.home.alt_m
-    return mv.ap.set_home(lat, lon, alt), []
+        alt += ap.home.alt_m
+    return ap.set_home(lat, lon, alt), []
 
 
-def _set_mission_current(mv, c: Command, now: float, link: int):
+def _mission_current(ctx: Ctx, now: float) -> Out:
+    return Out(None, ctx.produce(C.MAVLINK_MSG_ID_MISSION_CURRENT, now))
+
+
+def _set_mission_current(ctx: Ctx, c: Command, now: float, link: int):
     seq = int(c.p[0]) if finite(c.p[0]) else -2
     reset = c.p[1] == 1.0
     if seq == -1 and not reset:
-        return Verdict(C.MAV_RESULT_ACCEPTED), [Out(None, mv.mission_server.mission_current())]
-    v = mv.ap.set_current(seq, reset)
+        return _ACCEPTED, [_mission_current(ctx, now)]
+    v = ctx.autopilot.set_current(seq, reset)
     if not v.ok:
         return v, []
-    return v, [Out(None, mv.mission_server.mission_current())]
+    return v, [_mission_current(ctx, now)]
 
 
 # ---- telemetry requests --------------------------------------------------------------------------------------------
-def _set_message_interval(mv, c: Command, now: float, link: int):
+def _set_message_interval(ctx: Ctx, c: Command, now: float, link: int):
     if not (finite(c.p[0]) and finite(c.p[1])):
         return Verdict(C.MAV_RESULT_DENIED), []
-    ok = mv.links[link].schedule.set_interval(int(c.p[0]), float(c.p[1]), now)
+    ok = ctx.schedules[link].set_interval(int(c.p[0]), float(c.p[1]), now)
     return Verdict(C.MAV_RESULT_ACCEPTED if ok else C.MAV_RESULT_UNSUPPORTED), []
 
 
-def _get_message_interval(mv, c: Command, now: float, link: int):
+def _get_message_interval(ctx: Ctx, c: Command, now: float, link: int):
     if not finite(c.p[0]):
         return Verdict(C.MAV_RESULT_DENIED), []
     mid = int(c.p[0])
-    iv = mv.links[link].schedule.interval_us(mid)
-    return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, C.MAVLink_message_interval_message(mid & 0xFFFF, iv))]
+    iv = ctx.schedules[link].interval_us(mid)
+    return _ACCEPTED, [Out(link, C.MAVLink_message_interval_message(mid & 0xFFFF, iv))]
 
 
-def _request_message(mv, c: Command, now: float, link: int):
+def _request_message(ctx: Ctx, c: Command, now: float, link: int):
     if not finite(c.p[0]):
         return Verdict(C.MAV_RESULT_DENIED), []
-    msg = mv.produce(int(c.p[0]), now)
+    msg = ctx.produce(int(c.p[0]), now)
     if msg is None:
         return Verdict(C.MAV_RESULT_UNSUPPORTED), []
-    return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, msg)]
+    return _ACCEPTED, [Out(link, msg)]
+
+
+def _capabilities(ctx: Ctx, c: Command, now: float, link: int):
+    return _ACCEPTED, [Out(link, ctx.produce(C.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now))]
+
+
+def _home_position(ctx: Ctx, c: Command, now: float, link: int):
+    return _ACCEPTED, [Out(link, ctx.produce(C.MAVLINK_MSG_ID_HOME_POSITION, now))]
+
+
+#: ``MAV_CMD → handler`` (module docstring).
+COMMANDS: dict[int, CommandHandler] = {
+    C.MAV_CMD_COMPONENT_ARM_DISARM: _arm,
+    C.MAV_CMD_NAV_TAKEOFF: _takeoff,
+    C.MAV_CMD_NAV_LAND: _land,
+    C.MAV_CMD_NAV_RETURN_TO_LAUNCH: _rtl,
+    C.MAV_CMD_MISSION_START: _mission_start,
+    C.MAV_CMD_DO_SET_MODE: _set_mode,
+    C.MAV_CMD_DO_REPOSITION: _reposition,
+    C.MAV_CMD_DO_CHANGE_SPEED: _change_speed,
+    C.MAV_CMD_DO_SET_HOME: _set_home,
+    C.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
+    C.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,
+    C.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,
+    C.MAV_CMD_REQUEST_MESSAGE: _request_message,
+    C.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _capabilities,
+    C.MAV_CMD_GET_HOME_POSITION: _home_position,
+}
+
+
+# ---- the messages that are commands --------------------------------------------------------------------------------
+def _on_set_mode(ctx: Ctx, msg: Any, now: float, link: int) -> list[Out]:
+    if msg.target_system != ctx.sysid:
+        return []
+    mode = mode_from_custom_mode(msg.custom_mode) if msg.base_mode & C.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else None
+    if mode is None:
+        return [Out(None, ctx.announce.say(f"Mode 0x{msg.custom_mode:08x} not supported"))]
+    v = ctx.autopilot.set_mode(mode)
+    return [Out(None, ctx.announce.say(v.text))] if not v.ok else []
+
+
+def mission_set_current(ctx: Ctx, msg: Any, now: float, link: int) -> list[Out]:
+    if not ctx.for_us(msg):
+        return []
+    seq, n = int(msg.seq), len(ctx.missions.mission)
+    if not 0 <= seq < n:
+        return [Out(None, ctx.announce.say(f"Set current: item {seq} not in mission ({n} items)"))]
+    if seq != ctx.missions.current_seq:
+        ctx.autopilot.set_current(seq)
+    return [Out(None, ctx.produce(C.MAVLINK_MSG_ID_MISSION_CURRENT, now))]
+
+
+def _on_request_data_stream(ctx: Ctx, msg: Any, now: float, link: int) -> list[Out]:
+    if not ctx.for_us(msg):
+        return []
+    hz = float(msg.req_message_rate) if msg.start_stop else 0.0
+    sched = ctx.schedules[link]
+    for mid in DATA_STREAM_GROUPS.get(int(msg.req_stream_id), ()):
+        sched.set_rate(mid, hz, now)
+    return []
+
+
+#: Message type → handler (module docstring).
+MESSAGES: dict[str, MessageHandler] = {"SET_MODE": _on_set_mode, "REQUEST_DATA_STREAM": _on_request_data_stream}

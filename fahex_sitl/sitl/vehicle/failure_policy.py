@@ -20,9 +20,10 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from ...mavlink.command_server import Command
-from ..autopilot import Verdict
+from ...mavlink.param_server import ParamStore
+from ..autopilot import Autopilot, Verdict
 
-__all__ = ["FailurePolicy", "SENSOR_FAILURE_GROUPS"]
+__all__ = ["FailurePolicy", "SENSOR_FAILURE_GROUPS", "COMMANDS"]
 
 C = mavlink
 #: failure units of MAV_CMD_INJECT_FAILURE that corrupt a measurement group of the cascade
@@ -45,7 +46,7 @@ class FailurePolicy:
     params : the parameter store (``SYS_FAILURE_EN``, ``SIM_ENGINE_FAIL``, ``SIM_ENGINE_MUL``).
     """
 
-    def __init__(self, autopilot, params):
+    def __init__(self, autopilot: Autopilot, params: ParamStore):
         self.ap = autopilot
         self.params = params
         self.signal_lost = False     # the MAVLink signal is failed: nothing in or out
@@ -100,3 +101,12 @@ class FailurePolicy:
             if not res.ok:
                 return Verdict(C.MAV_RESULT_DENIED, f"Failure injection: {res.reason}")
         return Verdict(C.MAV_RESULT_ACCEPTED)
+
+
+def _inject(ctx, c: Command, now: float, link: int) -> tuple[Verdict, list]:
+    """MAV_CMD_INJECT_FAILURE through the vehicle's policy (``ctx.failures``)."""
+    return ctx.failures.inject(c, now, link)
+
+
+#: ``MAV_CMD → handler``.
+COMMANDS = {C.MAV_CMD_INJECT_FAILURE: _inject}

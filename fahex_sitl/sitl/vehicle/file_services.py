@@ -1,11 +1,13 @@
 """The vehicle's file services on every link: flight logs (``LOG_*``) and MAVFTP (docs/mavlink.md, "Flight logs",
 "FTP").
 
-:class:`FileServices` is what :class:`~fahex_sitl.sitl.vehicle.mavlink_vehicle.MavlinkVehicle` calls for the messages in
-:data:`MESSAGES` and from its protocol timer; it keeps one :class:`~fahex_sitl.mavlink.log_server.LogServer` and one
+:class:`FileServices` is what :class:`~.mavlink_vehicle.MavlinkVehicle` calls for the messages in :data:`MESSAGES`
+and from its protocol timer; it keeps one :class:`~fahex_sitl.mavlink.log_server.LogServer` and one
 :class:`~fahex_sitl.mavlink.ftp_server.FtpServer` per link (a transfer on one link never disturbs another, as PX4
 runs one handler per MAVLink instance). The FTP root serves the log directory, the parameters (QGroundControl's
-``.params`` format) and the mission (a QGroundControl ``.plan``).
+``.params`` format) and the mission (a QGroundControl ``.plan``). A vehicle without file services answers every
+FTP request with a NAK (:func:`ftp_unavailable`: OpenFileRO FileNotFound, others UnknownCommand), so MAVProxy falls
+back to PARAM_REQUEST_LIST at once.
 """
 
 from __future__ import annotations
@@ -13,13 +15,26 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable
 
-from ...mavlink.ftp_server import FtpServer, ftp_message
+from ...mavlink.command_server import Out
+from ...mavlink.ftp_server import FtpServer, ftp_message, unavailable
 from ...mavlink.log_server import LogServer
+from .context import VehicleContext
 
-__all__ = ["FileServices", "MESSAGES", "params_file"]
+__all__ = ["FileServices", "MESSAGES", "params_file", "ftp_unavailable"]
 
 MESSAGES = frozenset({"LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_ERASE", "LOG_REQUEST_END",
                       "FILE_TRANSFER_PROTOCOL"})
+
+
+def ftp_unavailable(ctx: VehicleContext, msg: Any, now: float, link: int) -> list[Out]:
+    """FILE_TRANSFER_PROTOCOL without file services: the NAK of :func:`~fahex_sitl.mavlink.ftp_server.unavailable`."""
+    if not ctx.for_us(msg):
+        return []
+    reply = unavailable(bytes(bytearray(msg.payload)))
+    if reply is None:
+        return []
+    ctx.counters["ftp_nak"] += 1
+    return [Out(link, ftp_message(reply, (msg.get_srcSystem(), msg.get_srcComponent())))]
 
 
 def params_file(store, sysid: int, compid: int = 1) -> bytes:

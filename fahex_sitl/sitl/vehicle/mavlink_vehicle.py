@@ -3,16 +3,24 @@
 :class:`MavlinkVehicle` owns no socket (:mod:`fahex_sitl.sitl.process.daemon` owns them). It presents an
 :class:`~fahex_sitl.sitl.autopilot.Autopilot` as a PX4 hexarotor (docs/mavlink.md, docs/vehicle.md §5): sysid N,
 compid 1, ``MAV_AUTOPILOT_PX4``, ``MAV_TYPE_HEXAROTOR``, PX4 custom modes, PX4 mission semantics, bytewise parameters.
-It routes; the rooms it routes to are:
+It routes; its handlers are functions of a small declared context (:class:`~.context.VehicleContext`: the
+autopilot, the parameters, the links' telemetry schedules, the mission store, the telemetry producers), declared in
+the tables of their modules and merged here:
 
-- commands (COMMAND_LONG, COMMAND_INT): the generic protocol (de-duplication, one ACK, result codes) in
-  :mod:`fahex_sitl.mavlink.command_server`, the table ``MAV_CMD → autopilot call`` in :mod:`.commands`, the failure
-  injection policy in :mod:`.failure_policy`, DO_ORBIT and the task modes in :mod:`.flight_mode_link`;
-- the other messages (SET_MODE, setpoints, REQUEST_DATA_STREAM, TIMESYNC, PING, the FTP fallback, a GCS
-  HEARTBEAT): :mod:`.message_handlers`;
-- telemetry: pure encoders of a frozen snapshot (:mod:`.telemetry`, :mod:`.telemetry_streams`) on per-link
-  schedules (:mod:`fahex_sitl.mavlink.stream_schedule`);
-- parameters and mission plans: :mod:`fahex_sitl.mavlink.param_server`, :mod:`fahex_sitl.mavlink.mission_server`.
+- commands (COMMAND_LONG, COMMAND_INT): normalised, de-duplicated and acknowledged by
+  :class:`~fahex_sitl.mavlink.command_server.CommandServer`, executed here by the table ``MAV_CMD → handler`` of
+  :mod:`.commands` (autopilot calls, telemetry requests), :mod:`.failure_policy` (INJECT_FAILURE) and
+  :mod:`.flight_mode_link` (DO_ORBIT);
+- the other messages: SET_MODE, MISSION_SET_CURRENT and REQUEST_DATA_STREAM (:mod:`.commands`), the offboard
+  setpoints (:mod:`.offboard_messages`: decoded here into the typed setpoints the autopilot flies), MANUAL_CONTROL and
+  FOLLOW_TARGET (:mod:`.flight_mode_link`), a GCS HEARTBEAT, TIMESYNC and PING (:mod:`.connection`), the FTP
+  fallback (:mod:`.file_services`);
+- telemetry: pure encoders of a frozen snapshot (:mod:`.telemetry`, :mod:`.telemetry_streams`), made by
+  :class:`~.producers.Producers`, on per-link schedules (:mod:`fahex_sitl.mavlink.stream_schedule`);
+- parameters and mission plans: :mod:`fahex_sitl.mavlink.param_server`, and
+  :mod:`fahex_sitl.mavlink.mission_server` writing into the autopilot's
+  :class:`~fahex_sitl.mission.store.MissionStore` (the one owner of the plans; a replaced plan is handed to the
+  autopilot at once).
 
 Links
     A vehicle serves several links (GCS, API, ``--listen``, ``--out``). Each link has its own telemetry schedule
@@ -30,10 +38,14 @@ Telemetry
     :mod:`~fahex_sitl.sitl.vehicle.telemetry_streams`, off until asked for), changed by SET_MESSAGE_INTERVAL (−1 off,
     0 default) and by the legacy REQUEST_DATA_STREAM. The snapshot is built once per step in which a message is due,
     and shared by every link. A non-finite state (a diverged loop) skips the message it breaks, never crashes.
+Announcements
+    Every STATUSTEXT the vehicle broadcasts (the autopilot's texts, command verdicts, the mission server's, the
+    winch's), every item reached and every landed-state change is also kept as a typed event
+    (:meth:`MavlinkVehicle.take_announcements`): the daemon's console and the flight log read those, not the packets.
 Other
     Flight logs (LOG_*) and MAVFTP go to :attr:`MavlinkVehicle.file_services` (:mod:`.file_services`) when the
     daemon sets it. Messages addressed to another system or component are ignored; while the MAVLink signal is
-    failed (:mod:`.failure_policy`) nothing goes in or out.
+    failed (:mod:`.failure_policy`) nothing goes in or out (what is announced meanwhile is still kept).
 """
 
 from __future__ import annotations
@@ -45,44 +57,39 @@ from typing import Any, Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ...mavlink.command_server import DUPLICATE_WINDOW_S, CommandServer, Out
-from ...mavlink.mission_server import MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED, MissionServer, statustext_msg
+from ...mavlink.command_server import MALFORMED, Command, CommandServer, Out, refusal_text
+from ...mavlink.messages import MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED, Announcements
+from ...mavlink.mission_server import MissionServer
 from ...mavlink.param_server import ParamServer, ParamStore
 from ...mavlink.stream_schedule import TelemetryScheduler
 from ...mission.items import Mission
-from . import connection as message_handlers, flight_mode_link
-from .clock import BootClock
-from .commands import command_table
-from .failure_policy import FailurePolicy
-from .file_services import MESSAGES as FILE_MESSAGES
-from .telemetry import DATA_STREAM_GROUPS, DEFAULT_RATES_HZ, ENCODERS, SnapshotBuilder, VehicleSnapshot
-from .telemetry_streams import ON_REQUEST_RATES_HZ, STREAM_ENCODERS
-from .winch import STATUS_RATE_HZ as WINCH_STATUS_HZ, WINCH_COMPID, Winch
 from ..autopilot import (
-    ArmedChanged, Autopilot, CurrentItem, Event, FlightMode, HomeChanged, ItemReached, LandedChanged, ModeChanged,
-    StatusText,
+    Autopilot, CurrentItem, Event, FlightMode, HomeChanged, ItemReached, LandedChanged, ModeChanged, ArmedChanged,
+    StatusText, Verdict,
 )
+from . import commands, connection, failure_policy, flight_mode_link, offboard_messages
+from .clock import BootClock
+from .context import CommandHandler, MessageHandler, VehicleContext
+from .failure_policy import FailurePolicy
+from .file_services import MESSAGES as FILE_MESSAGES, FileServices, ftp_unavailable
+from .producers import CAPABILITIES, FLIGHT_SW_VERSION, Producers
+from .telemetry import DEFAULT_RATES_HZ, VehicleSnapshot
+from .telemetry_streams import ON_REQUEST_RATES_HZ
+from .winch import STATUS_RATE_HZ as WINCH_STATUS_HZ, WINCH_COMPID, Winch
 
-__all__ = ["Out", "MavlinkVehicle", "TelemetryScheduler", "DEFAULT_RATES_HZ", "CAPABILITIES",
-           "FLIGHT_SW_VERSION", "DUPLICATE_WINDOW_S", "DATA_STREAM_GROUPS"]
+__all__ = ["Out", "MavlinkVehicle", "CAPABILITIES", "FLIGHT_SW_VERSION"]
 
 M = C = mavlink
 
-#: What AUTOPILOT_VERSION advertises (docs/mavlink.md: MISSION_INT is mandatory for MAVSDK; FTP is the read-only
-#: subset of mavlink/ftp_server.py).
-CAPABILITIES = (C.MAV_PROTOCOL_CAPABILITY_MISSION_INT | C.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | C.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | C.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                | C.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                | C.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-                | C.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-                | C.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE)   # fence plans upload, download and are enforced
-#: PX4-style version 1.15.0, official release (QGC's PX4 plugin wants >= 1.4.1 and a non-zero value).
-FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 0xFF
-#: Encoders of the snapshot, for every message the vehicle streams from it.
-_SNAPSHOT_ENCODERS = {**ENCODERS, **STREAM_ENCODERS}
 _MISSION_MESSAGES = ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
                      "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_CLEAR_ALL",
                      "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST", "MISSION_REQUEST_PARTIAL_LIST")
+_PARAM_MESSAGES = ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET")
+#: ``MAV_CMD → handler``: every module's table.
+COMMANDS: dict[int, CommandHandler] = {**commands.COMMANDS, **failure_policy.COMMANDS, **flight_mode_link.COMMANDS}
+#: Message type → handler, for the messages the vehicle does not route to a protocol server.
+MESSAGES: dict[str, MessageHandler] = {**connection.MESSAGES, **commands.MESSAGES, **offboard_messages.MESSAGES,
+                                       **flight_mode_link.MESSAGES, "FILE_TRANSFER_PROTOCOL": ftp_unavailable}
 
 
 @dataclass
@@ -96,7 +103,7 @@ class MavlinkVehicle:
 
     Parameters
     ----------
-    autopilot : the vehicle behaviour.
+    autopilot : the vehicle behaviour (its mission store holds the plans).
     params : the parameter store (shared by every link's parameter server).
     clock : boot clock for timestamps (``time_boot_ms``, ``time_usec``, TIMESYNC).
     sysid, compid : our address (PX4 SITL instance N: sysid N + 1, compid 1).
@@ -116,35 +123,27 @@ class MavlinkVehicle:
         self.sysid = int(sysid)
         self.compid = int(compid)
         self.rates = self._default_rates(rates, winch)
-        self.uid = int(uid) if uid else (0x4641484558000000 | self.sysid)   # "FAHEX" + sysid
-        self.mission_server = MissionServer(self.sysid, self.compid, on_change=self._on_plan,
-                                            on_current=self._on_current)
-        autopilot.attach_mission_server(self.mission_server)   # the executor reads its plan, owns current_seq
+        self.counters: Counter = Counter()
+        self.announce = Announcements()
+        self.missions = autopilot.missions
+        self.mission_server = MissionServer(self.sysid, self.compid, store=self.missions, announce=self.announce)
+        self._revisions = dict(self.missions.revision)
+        self.command_server = CommandServer(counters=self.counters, announce=self.announce)
+        self.failures = FailurePolicy(autopilot, params)    # MAV_CMD_INJECT_FAILURE
+        uid = int(uid) if uid else (0x4641484558000000 | self.sysid)   # "FAHEX" + sysid
+        self.produce = Producers(autopilot, clock, self.mission_server, uid, self.counters, winch)
         self.links: list[_Link] = []
+        self._schedules: list[TelemetryScheduler] = []
+        self.context = VehicleContext(autopilot, params, self.sysid, self.compid, clock, self._schedules,
+                                      self.missions, self.produce, self.failures, self.announce, self.counters)
         for _ in range(n_links):
             self.add_link()
-        self.counters: Counter = Counter()
-        self.failures = FailurePolicy(autopilot, params)    # MAV_CMD_INJECT_FAILURE
-        self.on_dropped: Callable[[list], None] | None = None   # sees what the lost signal drops (a console)
-        self.file_services = None   # FileServices (flight logs, MAVFTP), set by the daemon
+        self._file_services: FileServices | None = None
         self._peer_link: dict[tuple[int, int], int] = {}
         self._mc_key: tuple | None = None
-        self._snapshots = SnapshotBuilder(autopilot, clock)
-        self._sources: dict[int, Callable[[float], Any]] = {   # messages not made from the vehicle snapshot
-            C.MAVLINK_MSG_ID_MISSION_CURRENT: lambda now: self.mission_server.mission_current(),
-            C.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
-        }
-        if winch is not None:
-            self._sources[C.MAVLINK_MSG_ID_WINCH_STATUS] = winch.status
-        self.command_server = CommandServer(command_table(self), self.counters)
-        self._commands = self.command_server.handlers       # MAV_CMD → handler (flight_mode_link adds DO_ORBIT)
-        self._handlers: dict[str, Callable[[Any, float, int], list[Out]]] = message_handlers.table(self)
-        self._handlers["COMMAND_LONG"] = self._handlers["COMMAND_INT"] = self._on_command
-        for name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
-            self._handlers[name] = self._on_param
-        for name in _MISSION_MESSAGES:
-            self._handlers[name] = self._on_mission
-        flight_mode_link.install(self)   # MANUAL_CONTROL, FOLLOW_TARGET, DO_ORBIT
+        self._routes: dict[str, Callable[[Any, float, int], list[Out]]] = {
+            "COMMAND_LONG": self._on_command, "COMMAND_INT": self._on_command,
+            **dict.fromkeys(_PARAM_MESSAGES, self._on_param), **dict.fromkeys(_MISSION_MESSAGES, self._on_mission)}
 
     @staticmethod
     def _default_rates(rates: dict[int, float] | None, winch: Winch | None) -> dict[int, float]:
@@ -158,13 +157,25 @@ class MavlinkVehicle:
     # ---- setup ---------------------------------------------------------------------------------------------------
     def add_link(self) -> int:
         """Create a link (its own telemetry schedule and parameter stream); returns its index."""
-        self.links.append(_Link(ParamServer(self.params, self.sysid, self.compid),
-                                TelemetryScheduler(self.rates)))
+        link = _Link(ParamServer(self.params, self.sysid, self.compid), TelemetryScheduler(self.rates))
+        self.links.append(link)
+        self._schedules.append(link.schedule)
         return len(self.links) - 1
+
+    @property
+    def file_services(self) -> FileServices | None:
+        """Flight logs (LOG_*) and MAVFTP (:mod:`.file_services`), set by the daemon; None: FTP requests get a NAK."""
+        return self._file_services
+
+    @file_services.setter
+    def file_services(self, services: FileServices | None) -> None:
+        self._file_services = services
+        self.produce.ftp = services is not None
 
     def preload(self, mission: Mission) -> tuple[bool, str]:
         """Install a mission read from a file (as if uploaded). Returns (ok, reason)."""
         verdict, _ = self.mission_server.set_plan(mission)
+        self._plans_changed()
         return verdict.ok, verdict.reason
 
     @property
@@ -175,6 +186,14 @@ class MavlinkVehicle:
     @signal_lost.setter
     def signal_lost(self, lost: bool) -> None:
         self.failures.signal_lost = bool(lost)
+
+    def take_announcements(self) -> list[Event]:
+        """What the vehicle announced since the last call, as typed events (module docstring): a
+        :class:`~fahex_sitl.mavlink.messages.StatusText` per STATUSTEXT, :class:`ItemReached`, :class:`LandedChanged`."""
+        said = self.announce.take()
+        if self.winch is not None:
+            said += self.winch.announce.take()
+        return said
 
     # ---- I/O -----------------------------------------------------------------------------------------------------
     def handle(self, msg: Any, now: float, link: int = 0) -> list[Out]:
@@ -189,13 +208,17 @@ class MavlinkVehicle:
             return []
         self._peer_link[src] = link
         self.counters["rx"] += 1
-        if self.file_services is not None and kind in FILE_MESSAGES:
-            return [Out(ln, m) for ln, m in self.file_services.handle(msg, now, link)]
-        handler = self._handlers.get(kind)
-        if handler is None:
-            self.counters["rx_ignored"] += 1
-            return []
-        out = handler(msg, now, link)
+        if self._file_services is not None and kind in FILE_MESSAGES:
+            return [Out(ln, m) for ln, m in self._file_services.handle(msg, now, link)]
+        route = self._routes.get(kind)
+        if route is not None:
+            out = route(msg, now, link)
+        else:
+            handler = MESSAGES.get(kind)
+            if handler is None:
+                self.counters["rx_ignored"] += 1
+                return []
+            out = handler(self.context, msg, now, link)
         out += self._convert(self.ap.drain_events(), now)
         return out
 
@@ -208,23 +231,21 @@ class MavlinkVehicle:
             out += [Out(None, m) for m in self.winch.tick(now)]
         if self.failures.signal_lost:  # nothing goes out (the timers still run, so retries resume on restore)
             self.counters["tx_dropped_signal_lost"] += len(out)
-            if self.on_dropped is not None:
-                self.on_dropped(out)
             self.mission_server.tick(now)
             return []
         for m in self.mission_server.tick(now):
             out.append(Out(self._route(m), m))
         out += self._sync_mission(now)
-        out += [Out(None, m) for m in flight_mode_link.extra_telemetry(self, now)]
+        out += [Out(None, m) for m in flight_mode_link.extra_telemetry(self.context, now)]
         out += self._telemetry(now)
-        if self.file_services is not None:
-            out += [Out(ln, m) for ln, m in self.file_services.tick(now)]
+        if self._file_services is not None:
+            out += [Out(ln, m) for ln, m in self._file_services.tick(now)]
         return out
 
     def next_due(self) -> float:
         """Wall time of the next scheduled telemetry message on any link (soon, while a file transfer streams)."""
         due = min((ln.schedule.next_due() for ln in self.links), default=math.inf)
-        if self.file_services is not None and self.file_services.busy():
+        if self._file_services is not None and self._file_services.busy():
             due = min(due, self.clock.now() + 0.002)
         return due
 
@@ -269,15 +290,7 @@ class MavlinkVehicle:
 
     def snapshot(self, now: float) -> VehicleSnapshot:
         """The frozen state of the vehicle telemetry is encoded from, at wall time ``now``."""
-        return self._snapshots.build(now, int(self.counters["rx_bad"]))
-
-    def produce(self, msg_id: int, now: float, snap: VehicleSnapshot | None = None) -> Any:
-        """Message ``msg_id`` as of ``now`` (from ``snap`` when given), or None for one the vehicle cannot make."""
-        encoder = _SNAPSHOT_ENCODERS.get(msg_id)
-        if encoder is not None:
-            return encoder(self.snapshot(now) if snap is None else snap)
-        source = self._sources.get(msg_id)
-        return None if source is None else source(now)
+        return self.produce.snapshot(now)
 
     def heartbeat(self, now: float) -> Any:
         """HEARTBEAT: hexarotor, PX4, custom mode, armed flag, system status (docs/mavlink.md)."""
@@ -285,9 +298,7 @@ class MavlinkVehicle:
 
     def autopilot_version(self, now: float) -> Any:
         """AUTOPILOT_VERSION (capabilities, PX4-style version, non-zero uid)."""
-        caps = CAPABILITIES | (C.MAV_PROTOCOL_CAPABILITY_FTP if self.file_services is not None else 0)
-        return M.MAVLink_autopilot_version_message(caps, FLIGHT_SW_VERSION, 0, 0, 0, list(b"fahexsit"),
-                                                   [0] * 8, [0] * 8, 0, 0, self.uid, [0] * 18)
+        return self.produce.autopilot_version(now)
 
     # ---- events --------------------------------------------------------------------------------------------------
     def _convert(self, events: list[Event], now: float) -> list[Out]:
@@ -295,19 +306,20 @@ class MavlinkVehicle:
         hb = False
         for ev in events:
             if isinstance(ev, StatusText):
-                out.append(Out(None, statustext_msg(ev.text, ev.severity)))
+                out.append(Out(None, self.announce.say(ev.text, ev.severity)))
             elif isinstance(ev, ItemReached):
+                self.announce.note(ev)
                 out.append(Out(None, M.MAVLink_mission_item_reached_message(ev.seq)))
             elif isinstance(ev, CurrentItem):
-                if ev.seq < len(self.mission_server.mission):
+                if ev.seq < len(self.missions.mission):
                     out.append(Out(None, self.mission_server.mission_current(ev.seq)))
-                self.mission_server.mission_state = self.ap.mission_state
-                self.mission_server.mission_mode = self._mission_mode()
+                self.missions.mission_mode = self._mission_mode()
             elif isinstance(ev, (ModeChanged, ArmedChanged)):
                 hb = True
             elif isinstance(ev, HomeChanged):
                 out.append(Out(None, self.produce(C.MAVLINK_MSG_ID_HOME_POSITION, now)))
             elif isinstance(ev, LandedChanged):
+                self.announce.note(ev)
                 out.append(Out(None, self.produce(C.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, now)))
         if hb:
             out.append(Out(None, self.heartbeat(now)))
@@ -315,49 +327,74 @@ class MavlinkVehicle:
 
     # ---- mission bookkeeping -------------------------------------------------------------------------------------
     def _sync_mission(self, now: float) -> list[Out]:
-        """The autopilot's mission state and mode into the mission server; a MISSION_CURRENT when anything it
-        carries changed."""
-        ms = self.mission_server
-        ms.mission_state = state = self.ap.mission_state
-        ms.mission_mode = mode = self._mission_mode()
-        key = (ms.current_seq, len(ms.mission), state, mode)
+        """The mission mode into the store; a MISSION_CURRENT when anything it carries changed."""
+        st = self.missions
+        st.mission_mode = mode = self._mission_mode()
+        key = (st.current_seq, len(st.mission), st.mission_state, mode)
         if key != self._mc_key:
             self._mc_key = key
-            return [Out(None, ms.mission_current())]
+            return [Out(None, self.mission_server.mission_current())]
         return []
 
     def _mission_mode(self) -> int:
         """``MISSION_CURRENT.mission_mode``: 1 in mission mode, 2 (suspended) in any other."""
         return MISSION_MODE_ACTIVE if self.ap.mode == FlightMode.MISSION else MISSION_MODE_SUSPENDED
 
-    def _on_plan(self, mission_type: int, plan: Mission) -> None:
-        if mission_type == C.MAV_MISSION_TYPE_MISSION:
-            self.ap.set_mission(plan)
-        elif mission_type == C.MAV_MISSION_TYPE_FENCE:
-            self.ap.set_fence(plan)
-
-    def _on_current(self, seq: int) -> None:
-        self.ap.set_current(seq)
+    def _plans_changed(self) -> None:
+        """Hand the autopilot each plan replaced in the store since the last look (an upload, a clear, a preload)."""
+        rev = self.missions.revision
+        if rev == self._revisions:
+            return
+        if rev[C.MAV_MISSION_TYPE_MISSION] != self._revisions[C.MAV_MISSION_TYPE_MISSION]:
+            self.ap.set_mission(self.missions.mission)
+        if rev[C.MAV_MISSION_TYPE_FENCE] != self._revisions[C.MAV_MISSION_TYPE_FENCE]:
+            self.ap.set_fence(self.missions.plan(C.MAV_MISSION_TYPE_FENCE))
+        self._revisions = dict(rev)
 
     # ---- routed messages -----------------------------------------------------------------------------------------
     def for_us(self, msg: Any) -> bool:
         """Whether a message with target fields is addressed to this vehicle (or to every one)."""
-        return (getattr(msg, "target_system", 0) in (0, self.sysid)
-                and getattr(msg, "target_component", 0) in (0, self.compid))
+        return self.context.for_us(msg)
 
     def _on_command(self, msg: Any, now: float, link: int) -> list[Out]:
         if self.winch is not None and msg.target_component == WINCH_COMPID and msg.target_system in (0, self.sysid):
-            return self.winch.handle_command(msg, now, link)
-        if not self.for_us(msg):
+            return self._execute(self.winch.command_server, self.winch.execute, msg, now, link)
+        if not self.context.for_us(msg):
             return []
-        return self.command_server.handle(msg, now, link)
+        return self._execute(self.command_server, self._command, msg, now, link)
+
+    def _command(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list[Out]] | None:
+        handler = COMMANDS.get(cmd.command)
+        return None if handler is None else handler(self.context, cmd, now, link)
+
+    @staticmethod
+    def _execute(server: CommandServer, run: Callable[[Command, float, int], tuple[Verdict, list[Out]] | None],
+                 msg: Any, now: float, link: int) -> list[Out]:
+        """One command through ``server`` (normalised, de-duplicated, acknowledged), executed by ``run`` (None: no
+        such command, UNSUPPORTED); malformed parameters are DENIED, never a crash."""
+        cmd, replay = server.receive(msg, now, link)
+        if replay is not None:
+            return replay
+        try:
+            done = run(cmd, now, link)
+            if done is None:
+                return server.unsupported(cmd, link)
+            verdict, extra = done
+            result, text = int(verdict.result), verdict.text
+        except MALFORMED as err:
+            result, text, extra = C.MAV_RESULT_DENIED, refusal_text(cmd, err), []
+        return server.answer(cmd, result, text, now, link) + list(extra)
 
     def _on_param(self, msg: Any, now: float, link: int) -> list[Out]:
         return [Out(link, m) for m in self.links[link].params.handle(msg, now)]
 
     def _on_mission(self, msg: Any, now: float, link: int) -> list[Out]:
-        out = []
-        for m in self.mission_server.handle(msg, now):
-            out.append(Out(link if getattr(m, "target_system", None) is not None else None, m))
+        if msg.get_type() == "MISSION_SET_CURRENT":   # the executor's business (it flies to the new item)
+            out = commands.mission_set_current(self.context, msg, now, link)
+        else:
+            out = []
+            for m in self.mission_server.handle(msg, now):
+                out.append(Out(link if getattr(m, "target_system", None) is not None else None, m))
+            self._plans_changed()
         out += self._sync_mission(now)
         return out

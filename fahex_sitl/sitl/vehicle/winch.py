@@ -35,6 +35,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from ...mavlink.command_server import Command, CommandServer, Out
+from ...mavlink.messages import Announcements
 from ...model import layout as L
 from ...model.dynamics import winch as cable_length
 from ..autopilot.events import Verdict
@@ -77,8 +78,8 @@ class Winch:
         self._phase_t = 0.0          # sim time the phase began
         self._next_hb = -math.inf
         self.counters = {"commands": 0, "refused": 0}
-        self.command_server = CommandServer({C.MAV_CMD_DO_WINCH: self._on_do_winch,
-                                             C.MAV_CMD_REQUEST_MESSAGE: self._on_request_message}, stamp=self._mine)
+        self.announce = Announcements()     # the texts it sent (its verdicts), for the vehicle's console
+        self.command_server = CommandServer(stamp=self._mine, announce=self.announce)
 
     # ---- the cable -----------------------------------------------------------------------------------------------
     def length(self) -> tuple[float, float]:
@@ -252,17 +253,16 @@ class Winch:
             return [self.heartbeat()]
         return []
 
-    def handle_command(self, msg: Any, now: float, link: int) -> list[Out]:
-        """A COMMAND_LONG / COMMAND_INT addressed to compid 169 → its ACK (to the sender, on ``link``) and what
-        follows it."""
-        return self.command_server.handle(msg, now, link)
-
-    def _on_do_winch(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list]:
-        result, text = self.command(cmd.p)
-        return Verdict(result, text), []
-
-    def _on_request_message(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list]:
-        if cmd.p[0] == C.MAVLINK_MSG_ID_WINCH_STATUS:
+    def execute(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list] | None:
+        """A command addressed to compid 169 (normalised, de-duplicated by :attr:`command_server`): DO_WINCH, or
+        REQUEST_MESSAGE of WINCH_STATUS / HEARTBEAT → (verdict, what follows the ACK); None for any other command
+        (UNSUPPORTED)."""
+        if cmd.command not in (C.MAV_CMD_DO_WINCH, C.MAV_CMD_REQUEST_MESSAGE):
+            return None
+        if cmd.command == C.MAV_CMD_DO_WINCH:
+            result, text = self.command(cmd.p)
+            return Verdict(result, text), []
+        if cmd.p[0] == C.MAVLINK_MSG_ID_WINCH_STATUS:         # REQUEST_MESSAGE
             return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, self.status(now))]
         if cmd.p[0] == C.MAVLINK_MSG_ID_HEARTBEAT:
             return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, self.heartbeat())]

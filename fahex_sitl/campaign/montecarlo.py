@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .runner import ExitStatus, Perturbation, load_models, run_scenario
-from .spec import load_scenario
+from ..scenarios.runner import ExitStatus, Perturbation, load_models, run_scenario
+from ..scenarios.spec import load_scenario
 
 __all__ = ["MonteCarloResult", "draw_perturbations", "monte_carlo", "plot_monte_carlo"]
 
@@ -98,7 +98,7 @@ def monte_carlo(path: str | Path, draws: int = 200, spread: float = 0.2, seed: i
     in a worker come back as they are: ConfigError pickles). The records come back in draw order whatever order
     they completed in. ``progress``: a bar on stderr if it is a terminal.
     """
-    from ..campaign.engine import Engine
+    from .engine import Engine
     from ..progress import bar
 
     t0 = time.perf_counter()
