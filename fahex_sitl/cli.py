@@ -224,7 +224,7 @@ def describe_disturbance(d) -> str:
 
 def cmd_scenario(args: argparse.Namespace) -> int:
     """Run a scenario file in closed loop with the nonlinear model and print its metrics."""
-    from .scenarios.runner import run_file
+    from .scenarios.runner import run_scenario
     from .scenarios.spec import load_scenario
 
     scn = load_scenario(args.file)
@@ -232,7 +232,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         with open(out, "ab"):
             pass
-    res = run_file(args.file)
+    res = run_scenario(scn, Path(args.file).parent)     # paths inside the file are relative to it
     figs = []
     if args.plots:
         from .plots.scenario import plot_scenario

@@ -14,7 +14,7 @@ from fahex_sitl.control import artifact
 from fahex_sitl.control import layout as CL
 from fahex_sitl.model.params import hover_state
 from fahex_sitl.model.vehicle import LimitsConfig, default_vehicle
-from fahex_sitl.scenarios import montecarlo
+from fahex_sitl.campaign import montecarlo
 from fahex_sitl.scenarios.runner import run_scenario
 from fahex_sitl.scenarios.spec import CascadeSettings, Rates, load_scenario
 from fahex_sitl.sim import ClosedLoop, EngineOptions
@@ -62,7 +62,8 @@ def test_the_closed_loop_and_the_scenarios_do_not_load_the_sitl_and_the_options_
     assert _probe("import fahex_sitl.sim.options, fahex_sitl.scenarios.spec, fahex_sitl.sim.layout") == set()
     # the closed loop reads no artifact itself: the shipped ones only when it is given none
     assert _probe("import fahex_sitl.sim.closed_loop") == {"numba"}
-    loaded = _probe("from fahex_sitl.scenarios import runner, montecarlo\nfrom fahex_sitl.robust import report\n"
+    loaded = _probe("from fahex_sitl.scenarios import runner\nfrom fahex_sitl.campaign import montecarlo\n"
+                    "from fahex_sitl.robust import report\n"
                     "from fahex_sitl.sim import ClosedLoop\nfrom fahex_sitl.model.vehicle import default_vehicle\n"
                     "ClosedLoop(default_vehicle()).advance(0.01)")
     assert loaded == {"numba", "fahex_sitl.control.artifact"}

@@ -151,8 +151,8 @@ def command_walk() -> Walk:
     from pymavlink import mavutil
 
     from fahex_sitl.cli import build_parser
-    from fahex_sitl.sitl.daemon import SitlDaemon
-    from fahex_sitl.sitl.run_args import config_from_args
+    from fahex_sitl.sitl.process.daemon import SitlDaemon
+    from fahex_sitl.sitl.process.run_args import config_from_args
     from fahex_sitl.testing import free_udp_port
 
     port = free_udp_port()
@@ -175,7 +175,7 @@ def command_walk() -> Walk:
             ln.close()
         daemon.flight_log.close()
         gcs.close()
-    walk.entry = "fahex_sitl.sitl.daemon"
+    walk.entry = "fahex_sitl.sitl.process.daemon"
     walk.console = console.getvalue()   # type: ignore[attr-defined]
     return walk
 

@@ -26,8 +26,8 @@ __all__ = [
 
 class Airframe(Protocol):
     """What the geometry reads of a vehicle: a :class:`~fahex_sitl.model.vehicle.VehicleConfig` (its ``geometry``
-    and ``rotors`` sections, its weight in N and its rotor thrust bounds in N). The vehicle's own checks use this
-    module, so it names the interface, not the class."""
+    and ``rotors`` sections, its mass in kg and gravity in m/s², its rotor thrust bounds in N). The vehicle's own
+    checks use this module, so it names the interface, not the class."""
 
     @property
     def geometry(self) -> Any: ...
@@ -36,7 +36,10 @@ class Airframe(Protocol):
     def rotors(self) -> Any: ...
 
     @property
-    def weight(self) -> float: ...
+    def mass(self) -> float: ...
+
+    @property
+    def gravity(self) -> float: ...
 
     @property
     def f_min(self) -> float: ...
@@ -84,7 +87,7 @@ def effectiveness_matrix(vehicle: Airframe) -> np.ndarray:
 
 def hover_wrench(vehicle: Airframe) -> np.ndarray:
     """Body wrench at hover: ``[0, 0, −m g, 0, 0, 0]`` (FRD: upward force is −z; docs/vehicle.md §1)."""
-    return np.array([0.0, 0.0, -vehicle.weight, 0.0, 0.0, 0.0])
+    return np.array([0.0, 0.0, -vehicle.mass * vehicle.gravity, 0.0, 0.0, 0.0])
 
 
 def hover_thrusts(vehicle: Airframe) -> np.ndarray:

@@ -2,7 +2,8 @@
 
 Commands return a :class:`Verdict` (a ``MAV_RESULT`` and a reason); what happened is an :data:`Event` (status texts,
 :class:`~fahex_sitl.mavlink.messages.StatusText`, items reached, mode and arming changes) collected by an :class:`EventLog` that the MAVLink side drains and turns
-into messages. :class:`VehicleState` is the perfect state estimate at one update.
+into messages. :class:`VehicleState` is the perfect state estimate at one update, :class:`AutopilotStatus` what the
+autopilot reports of itself at one instant (telemetry reads it).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from ...mavlink.messages import StatusText
 from ...mavlink.px4_modes import FlightMode
 
 __all__ = ["Verdict", "OK", "denied", "rejected", "StatusText", "ItemReached", "CurrentItem", "ModeChanged",
-           "ArmedChanged", "HomeChanged", "LandedChanged", "Event", "EventLog", "VehicleState"]
+           "ArmedChanged", "HomeChanged", "LandedChanged", "Event", "EventLog", "VehicleState", "AutopilotStatus"]
 
 M = mavlink
 
@@ -132,3 +133,30 @@ class VehicleState(NamedTuple):
     rotor_speed: np.ndarray
     rotor_thrust: np.ndarray
     on_ground: bool
+
+
+class AutopilotStatus(NamedTuple):
+    """What the autopilot reports of itself at one instant (the MAVLink side's telemetry reads it once per snapshot).
+
+    Attributes
+    ----------
+    mode : the flight mode
+    armed : motors armed
+    failsafe : a failsafe acted (cleared when the operator's link is back)
+    landed_state : ``MAV_LANDED_STATE``
+    prearm_ok : the pre-arm check passes
+    gps_failed : an injected GPS failure is active
+    fence_ok : the geofence is not breached
+    home : home (a :class:`~fahex_sitl.sitl.autopilot.geo.GeoPoint`, AMSL)
+    home_ned : (3,) home in the local NED frame, m
+    """
+
+    mode: FlightMode
+    armed: bool
+    failsafe: bool
+    landed_state: int
+    prearm_ok: bool
+    gps_failed: bool
+    fence_ok: bool
+    home: object
+    home_ned: np.ndarray

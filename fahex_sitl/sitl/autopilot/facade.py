@@ -28,7 +28,7 @@ from ...mission.store import MissionStore
 from ...sim.layout import ST_ON_GROUND
 from . import failsafe as FS, guided
 from .commander import Commander
-from .events import OK, EventLog, Verdict, VehicleState, denied, rejected
+from .events import OK, AutopilotStatus, EventLog, Verdict, VehicleState, denied, rejected
 from .flight_tasks import make_tasks
 from .geo import LocalFrame
 from .land_detector import LandDetector
@@ -114,6 +114,12 @@ class Autopilot:
     @failsafe.setter
     def failsafe(self, value: bool) -> None:
         self.commander.failsafe = bool(value)
+
+    def status(self) -> AutopilotStatus:
+        """What the autopilot reports of itself now (mode, arming, failsafe, landed state, checks, home)."""
+        cmd, home = self.commander, self.home_ref
+        return AutopilotStatus(cmd.mode, self.loop.armed, cmd.failsafe, self.detector.landed_state, cmd.prearm_ok,
+                               self.gps_failed, self.fence_monitor.breach is None, home.point, home.ned)
 
     @property
     def takeoff_altitude(self) -> float:

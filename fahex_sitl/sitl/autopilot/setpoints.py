@@ -9,10 +9,15 @@ Reading the vector (what is commanded now) is free; writing it happens only here
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ...control import layout as CL
+
+if TYPE_CHECKING:
+    from ...mavlink.param_server import ParamStore
+    from ...sim.closed_loop import ClosedLoop
 
 __all__ = ["Setpoints", "GROUND_PRESS_M"]
 
@@ -28,7 +33,7 @@ class Setpoints:
     params : the parameter store (MPC_* limits and landing speeds).
     """
 
-    def __init__(self, loop, params):
+    def __init__(self, loop: ClosedLoop, params: ParamStore):
         self.loop = loop
         self.params = params
         self.speed_h = float(params["MPC_XY_CRUISE"])   # horizontal speed limit in use (m/s)

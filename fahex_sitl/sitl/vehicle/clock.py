@@ -59,6 +59,10 @@ class BootClock:
         t = self.now() if now is None else now
         return int(t * 1e9)
 
+    def stamps(self, now: float) -> tuple[int, int, int]:
+        """(``time_boot_ms``, ``time_usec``, Unix µs) at wall time ``now``: the timestamps of one telemetry step."""
+        return int(now * 1e3) & 0xFFFFFFFF, int(now * 1e6), int(self.unix_source() * 1e6)
+
     def unix_usec(self) -> int:
         """Microseconds since the Unix epoch (``SYSTEM_TIME.time_unix_usec``, tlog timestamps)."""
         return int(self.unix_source() * 1e6)

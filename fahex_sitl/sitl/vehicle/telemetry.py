@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -27,6 +27,10 @@ from ...model import layout as L
 from ...model.vehicle import SensorConfig
 from ..autopilot.geo import GeoPoint
 from ...mavlink.px4_modes import FlightMode, base_mode_flags, px4_custom_mode
+
+if TYPE_CHECKING:
+    from ..autopilot import Autopilot
+    from .clock import BootClock
 
 __all__ = ["VehicleSnapshot", "BatteryReading", "Airframe", "SnapshotBuilder", "ENCODERS", "DEFAULT_RATES_HZ",
            "DATA_STREAM_GROUPS", "heartbeat", "home_position", "extended_sys_state", "pwm"]
@@ -126,7 +130,7 @@ class SnapshotBuilder:
     clock : the :class:`~fahex_sitl.sitl.vehicle.clock.BootClock` of the MAVLink timestamps.
     """
 
-    def __init__(self, autopilot, clock):
+    def __init__(self, autopilot: Autopilot, clock: BootClock):
         self.ap = autopilot
         self.clock = clock
         self._last: tuple[float, Vec3] | None = None    # (sim t, NED velocity) of the newest state seen
@@ -145,8 +149,8 @@ class SnapshotBuilder:
 
     def build(self, now: float, rx_errors: int = 0) -> VehicleSnapshot:
         """The snapshot at wall time ``now``."""
-        ap, clock = self.ap, self.clock
-        st, loop = ap.state, ap.loop
+        ap = self.ap
+        st, loop, s = ap.state, ap.loop, ap.status()
         pos, vel = tuple(st.pos_ned.tolist()), tuple(st.vel_ned.tolist())
         out = loop.out
         ref = tuple(out[CL.O_REF_POS:CL.O_REF_POS + 3].tolist())
@@ -154,11 +158,11 @@ class SnapshotBuilder:
         failed = frozenset(g for g, f in zip(loop.SENSOR_GROUPS, faults) if f != 0.0) if any(faults) else _NONE
         b = ap.battery
         return _vehicle_snapshot(
-            clock.time_boot_ms(now), clock.time_usec(now), clock.unix_usec(), pos, vel,
+            *self.clock.stamps(now), pos, vel,
             self._acceleration(float(st.t), vel), tuple(st.q_nb), st.roll, st.pitch, st.yaw,
-            tuple(st.omega_b.tolist()), *ap.frame.to_geo(pos), ap.home,
-            tuple(ap.home_ned.tolist()), ref, float(out[CL.O_REF_YAW]), ap.frame.to_geo(ref), ap.armed, ap.mode,
-            ap.failsafe, ap.landed_state, ap.prearm_ok, ap.gps_failed, ap.fence_breach is None,
+            tuple(st.omega_b.tolist()), *ap.frame.to_geo(pos), s.home,
+            tuple(s.home_ned.tolist()), ref, float(out[CL.O_REF_YAW]), ap.frame.to_geo(ref), s.armed, s.mode,
+            s.failsafe, s.landed_state, s.prearm_ok, s.gps_failed, s.fence_ok,
             min(loop.health.tolist()) >= 1.0, failed,
             _battery_reading(b.voltage, b.current_a, b.remaining, b.consumed_mah, b.energy_j),
             tuple(st.rotor_speed.tolist()), tuple(st.rotor_thrust.tolist()), self.airframe,
