@@ -143,7 +143,7 @@ def trace(name: str, fn) -> Walk:
     return walk
 
 
-# ---- the two walks ----------------------------------------------------------------------------------------------------
+# ---- the two walks ------------------------------------------------------------------------------------------------
 def command_walk() -> Walk:
     """One COMMAND_LONG (MAV_CMD_COMPONENT_ARM_DISARM) through an in-process daemon."""
     import select

@@ -57,4 +57,12 @@ N_DIAG = 3
 MODE_ROTORS = 0          # u = six rotor speed commands (rad/s)
 MODE_WRENCH = 1          # u = body wrench [F; tau] applied directly (rotors frozen), for linearisation / Sect. 4.1
 
-N_MEAS = 12  # measurement vector: [pos_ned(3), vel_ned(3), euler(3) roll pitch yaw, omega_b(3)]
+# ---- measurement vector (the state estimate the cascade sees) -------------------------------------------------------
+M_POS = 0                # pos_ned (3), m
+M_VEL = 3                # vel_ned (3), m/s
+M_EULER = 6              # roll, pitch, yaw (3), rad
+M_OMEGA = 9              # omega_b (3), rad/s
+N_MEAS = 12
+#: Noise groups of the measurement (``SensorConfig``: one standard deviation each), in the order of the sensor model's
+#: ``sigma`` and of the cascade's measurement groups (``fahex_sitl.sim.layout.SENSOR_GROUPS``).
+SG_POS, SG_VEL, SG_ATT, SG_RATE = 0, 1, 2, 3

@@ -10,11 +10,23 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from . import layout as L
 from .layout import N_MEAS
 from .rotation import quat_to_euler
 from .vehicle import SensorConfig
 
-__all__ = ["N_MEAS", "measure", "SensorModel"]
+__all__ = ["N_MEAS", "measure", "sigma_of", "SensorModel"]
+
+_POS, _VEL, _Q, _OMEGA = L.POS.start, L.VEL.start, L.QUAT.start, L.OMEGA.start     # offsets into the state
+
+
+def sigma_of(config: SensorConfig) -> np.ndarray:
+    """The four standard deviations of ``config`` as :func:`measure` takes them, indexed by the noise groups
+    ``layout.SG_POS``, ``SG_VEL``, ``SG_ATT``, ``SG_RATE``."""
+    sigma = np.zeros(4)
+    sigma[L.SG_POS], sigma[L.SG_VEL] = config.pos_noise, config.vel_noise
+    sigma[L.SG_ATT], sigma[L.SG_RATE] = config.att_noise, config.rate_noise
+    return sigma
 
 
 @njit(cache=True)
@@ -28,14 +40,14 @@ def measure(y: np.ndarray, noise: np.ndarray, sigma: np.ndarray, out: np.ndarray
     sigma : (4,) standard deviations of position (m), velocity (m/s), attitude (rad), rates (rad/s)
     out : (12,) [x, y, z, vx, vy, vz, φ, θ, ψ, p, q, r]
     """
-    roll, pitch, yaw = quat_to_euler(y[6], y[7], y[8], y[9])
+    roll, pitch, yaw = quat_to_euler(y[_Q], y[_Q + 1], y[_Q + 2], y[_Q + 3])
     for i in range(3):
-        out[i] = y[i] + sigma[0] * noise[i]
-        out[3 + i] = y[3 + i] + sigma[1] * noise[3 + i]
-        out[9 + i] = y[10 + i] + sigma[3] * noise[9 + i]
-    out[6] = roll + sigma[2] * noise[6]
-    out[7] = pitch + sigma[2] * noise[7]
-    out[8] = yaw + sigma[2] * noise[8]
+        out[L.M_POS + i] = y[_POS + i] + sigma[L.SG_POS] * noise[L.M_POS + i]
+        out[L.M_VEL + i] = y[_VEL + i] + sigma[L.SG_VEL] * noise[L.M_VEL + i]
+        out[L.M_OMEGA + i] = y[_OMEGA + i] + sigma[L.SG_RATE] * noise[L.M_OMEGA + i]
+    out[L.M_EULER] = roll + sigma[L.SG_ATT] * noise[L.M_EULER]
+    out[L.M_EULER + 1] = pitch + sigma[L.SG_ATT] * noise[L.M_EULER + 1]
+    out[L.M_EULER + 2] = yaw + sigma[L.SG_ATT] * noise[L.M_EULER + 2]
 
 
 class SensorModel:
@@ -49,7 +61,7 @@ class SensorModel:
     """
 
     def __init__(self, config: SensorConfig, rng: np.random.Generator, block: int = 4096):
-        self.sigma = np.array([config.pos_noise, config.vel_noise, config.att_noise, config.rate_noise])
+        self.sigma = sigma_of(config)
         self.rng = rng
         self.block = block
         self._buf = np.zeros((0, N_MEAS))

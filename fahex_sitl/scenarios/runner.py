@@ -14,7 +14,7 @@ from ..control.artifact import ControllerArtifact, load_cascade
 from ..model import layout as L
 from ..model.params import WinchProfile, hover_state, initial_state
 from ..model.rotation import cos_tilt
-from ..model.vehicle import SensorConfig, VehicleConfig, load_vehicle
+from ..model.vehicle import VehicleConfig, load_vehicle
 from ..model.wind import Gust, WindConfig
 from ..sim import layout as S
 from ..sim.closed_loop import ClosedLoop
@@ -86,7 +86,7 @@ def load_models(scn: Scenario, base_dir: str | Path = ".", *, vehicle: VehicleCo
     base = Path(base_dir)
     v = vehicle or load_vehicle(_resolve(base, scn.vehicle))
     if scn.noise is not None:
-        v = v.replace(sensors=SensorConfig(scn.noise.pos, scn.noise.vel, scn.noise.att, scn.noise.rate))
+        v = v.replace(sensors=scn.noise)
     ctrl = load_cascade(_resolve(base, scn.controllers), vehicle_hash=v.hash(), dt=1.0 / scn.rates.control_hz)
     return v, ctrl
 

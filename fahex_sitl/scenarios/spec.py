@@ -12,7 +12,9 @@ Example (``missions/paper_5_2_waypoints.yaml`` is a full one)::
       - {kind: force, axis: y, value: 0.5, t_start: 10.0, duration: 2.0}
     pass: {max_pos_error: 0.5}
 
-Units: SI; angles in degrees where the key says ``_deg``; positions NED (z negative is up).
+Units: SI; angles in degrees where the key says ``_deg``; positions NED (z negative is up). ``noise:
+{pos, vel, att, rate}`` overrides the vehicle's sensor noise (its ``sensors`` section, a
+:class:`~fahex_sitl.model.vehicle.SensorConfig`: one standard deviation each, m, m/s, rad, rad/s).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..config import spec
+from ..model.vehicle import SensorConfig
 from ..sim.options import EngineOptions as _E
 
 __all__ = ["Scenario", "load_scenario", "AXES"]
@@ -79,12 +82,8 @@ class Payload:
     initial_angle_deg: float = spec(0.0, unit="deg", min=-80.0, max=80.0, doc="about the y axis (swing in x)")
 
 
-@dataclass(frozen=True)
-class Noise:
-    pos: float = spec(0.0, unit="m", min=0.0)
-    vel: float = spec(0.0, unit="m/s", min=0.0)
-    att: float = spec(0.0, unit="rad", min=0.0)
-    rate: float = spec(0.0, unit="rad/s", min=0.0)
+#: The scenario file's short names of the sensor-noise keys (``noise: {pos: 0.02}`` is ``sensors.pos_noise``).
+NOISE_KEYS = {"pos": "pos_noise", "vel": "vel_noise", "att": "att_noise", "rate": "rate_noise"}
 
 
 @dataclass(frozen=True)
@@ -170,7 +169,7 @@ class Scenario:
     cascade: CascadeSettings = field(default_factory=CascadeSettings)
     initial: Initial = field(default_factory=Initial)
     payload: Payload | None = spec(None)
-    noise: Noise | None = spec(None, doc="overrides the vehicle's sensor noise")
+    noise: SensorConfig | None = spec(None, doc="overrides the vehicle's sensor noise (keys: module docstring)")
     wind: WindSpec = field(default_factory=WindSpec)
     setpoints: tuple[Setpoint, ...] = spec(())
     waypoints: tuple[Waypoint, ...] = spec(())
@@ -207,11 +206,19 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ConfigError(source, "", "expected a mapping")
     if "pass_" in data:
         raise ConfigError(source, "pass_", "unknown key (the pass criteria key is 'pass')")
+    data = dict(data)
     if "pass" in data:
-        data = dict(data)
         data["pass_"] = data.pop("pass")
+    if isinstance(data.get("noise"), dict):
+        data["noise"] = {NOISE_KEYS.get(k, k) if isinstance(k, str) else k: v for k, v in data["noise"].items()}
     try:
         return from_mapping(Scenario, data, source)
     except ConfigError as exc:
         key = exc.key.replace("pass_", "pass", 1) if exc.key.startswith("pass_") else exc.key
-        raise ConfigError(source, key, exc.detail) from None
+        short = {v: k for k, v in NOISE_KEYS.items()}
+        if key.startswith("noise."):
+            key = "noise." + short.get(key[6:], key[6:])
+        detail = exc.detail
+        for long, brief in short.items():       # "known keys here: att_noise, ..." in the file's own words
+            detail = detail.replace(long, brief) if key.startswith("noise") else detail
+        raise ConfigError(source, key, detail) from None

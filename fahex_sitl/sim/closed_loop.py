@@ -16,7 +16,7 @@ from ..model import layout as L
 from ..model.dynamics import new_workspace
 from ..model.params import WinchProfile, initial_state, pack_params
 from ..model.geometry import effectiveness_matrix
-from ..model.sensors import N_MEAS
+from ..model.sensors import N_MEAS, sigma_of
 from ..model.vehicle import VehicleConfig
 from ..model.wind import WindConfig
 from . import layout as S
@@ -123,8 +123,7 @@ class ClosedLoop:
 
     def _init_buffers(self, log_capacity: int) -> None:
         v, o = self.vehicle, self.options
-        s = v.sensors
-        self.sigma = np.array([s.pos_noise, s.vel_noise, s.att_noise, s.rate_noise])
+        self.sigma = sigma_of(v.sensors)
         self.settings = np.zeros(S.N_SETTINGS)
         self.settings[[S.K_H, S.K_STEPS, S.K_MASS, S.K_G, S.K_GAMMA, S.K_MAX_ITER]] = (
             self.h, self.steps, v.mass, v.gravity, o.gamma, o.max_iter)

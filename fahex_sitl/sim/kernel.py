@@ -24,6 +24,18 @@ from ..model.sensors import N_MEAS, measure
 from ..model.wind import gust_sum, turbulence_update
 from . import layout as S
 
+# Offsets of the named layouts, as integers the compiled code folds in (``model.layout``, ``sim.layout.LOG_INDEX``).
+_Y_POS, _Y_VEL, _Y_Q, _Y_OMEGA = L.POS.start, L.VEL.start, L.QUAT.start, L.OMEGA.start
+_Y_ROTOR, _Y_CABLE_Q = L.ROTOR.start, L.CABLE_Q.start
+_D_FORCE, _D_TORQUE, _D_WIND = L.D_FORCE.start, L.D_TORQUE.start, L.D_WIND.start
+_LOG = {name: sl.start for name, sl in S.LOG_INDEX.items()}
+_R_T, _R_POS, _R_VEL, _R_EULER, _R_OMEGA = _LOG["t"], _LOG["pos"], _LOG["vel"], _LOG["euler"], _LOG["omega_b"]
+_R_REF_POS, _R_REF_YAW, _R_ATT_REF = _LOG["ref_pos"], _LOG["ref_yaw"], _LOG["att_ref"]
+_R_WRENCH_CMD, _R_WRENCH, _R_ROTOR = _LOG["wrench_cmd"], _LOG["wrench"], _LOG["rotor_speed"]
+_R_N_SAT, _R_TENSION = _LOG["n_sat"], _LOG["tension"]
+_R_DIST_FORCE, _R_DIST_TORQUE = _LOG["dist_force"], _LOG["dist_torque"]
+_R_WIND, _R_CABLE_Q, _R_MEAS, _R_GUID = _LOG["wind"], _LOG["cable_q"], _LOG["meas"], _LOG["guidance_raw"]
+
 __all__ = ["run_ticks", "garbage_value"]
 
 _MIX0, _MIX1, _MIX2 = np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
@@ -33,11 +45,11 @@ _W_MEAS, _W_HELD, _W_OUT, _W_DIST, _W_GUST, _W_CASCADE = S.W_MEAS, S.W_HELD, S.W
 @njit(cache=True)
 def _disturbance(t: float, table: np.ndarray, base: np.ndarray, d: np.ndarray) -> None:
     """``d ← base`` plus every disturbance row active at ``t``: (t_start, t_end, kind, axis, value)."""
-    for i in range(9):
+    for i in range(L.N_DIST):
         d[i] = base[i]
     for k in range(table.shape[0]):
         if table[k, 0] <= t < table[k, 1]:
-            off = 0 if table[k, 2] == 0.0 else 3
+            off = _D_FORCE if table[k, 2] == S.DIST_FORCE else _D_TORQUE
             d[off + int(table[k, 3])] += table[k, 4]
 
 
@@ -57,30 +69,31 @@ def garbage_value(step: int, i: int) -> float:
 def _log_row(r: np.ndarray, t: float, y: np.ndarray, out: np.ndarray, diag: np.ndarray, d: np.ndarray,
              base: np.ndarray, meas: np.ndarray) -> None:
     """One row of the per-tick log, in the order of :data:`fahex_sitl.sim.layout.LOG_COLUMNS`."""
-    r[0] = t
-    for i in range(6):
-        r[1 + i] = y[i]
-    r[7], r[8], r[9] = quat_to_euler(y[6], y[7], y[8], y[9])
+    r[_R_T] = t
     for i in range(3):
-        r[10 + i] = y[10 + i]
-        r[13 + i] = out[CL.O_REF_POS + i]
-    r[16] = out[CL.O_REF_YAW]
-    r[17], r[18] = out[CL.O_ATT_REF], out[CL.O_ATT_REF + 1]
-    for i in range(6):
-        r[19 + i] = out[CL.O_WRENCH + i]
-        r[25 + i] = out[CL.O_ACHIEVED + i]
-        r[31 + i] = y[13 + i]
-    r[37] = out[CL.O_N_SAT]
-    r[38] = diag[0]
-    for i in range(6):
-        r[39 + i] = d[i]
+        r[_R_POS + i] = y[_Y_POS + i]
+        r[_R_VEL + i] = y[_Y_VEL + i]
+    r[_R_EULER], r[_R_EULER + 1], r[_R_EULER + 2] = quat_to_euler(y[_Y_Q], y[_Y_Q + 1], y[_Y_Q + 2], y[_Y_Q + 3])
     for i in range(3):
-        r[45 + i] = base[6 + i]
-        r[48 + i] = y[19 + i]
+        r[_R_OMEGA + i] = y[_Y_OMEGA + i]
+        r[_R_REF_POS + i] = out[CL.O_REF_POS + i]
+    r[_R_REF_YAW] = out[CL.O_REF_YAW]
+    r[_R_ATT_REF], r[_R_ATT_REF + 1] = out[CL.O_ATT_REF], out[CL.O_ATT_REF + 1]
+    for i in range(6):
+        r[_R_WRENCH_CMD + i] = out[CL.O_WRENCH + i]
+        r[_R_WRENCH + i] = out[CL.O_ACHIEVED + i]
+        r[_R_ROTOR + i] = y[_Y_ROTOR + i]
+    r[_R_N_SAT] = out[CL.O_N_SAT]
+    r[_R_TENSION] = diag[L.DG_TENSION]
+    for i in range(3):
+        r[_R_DIST_FORCE + i] = d[_D_FORCE + i]
+        r[_R_DIST_TORQUE + i] = d[_D_TORQUE + i]
+        r[_R_WIND + i] = base[_D_WIND + i]
+        r[_R_CABLE_Q + i] = y[_Y_CABLE_Q + i]
     for i in range(N_MEAS):
-        r[51 + i] = meas[i]
+        r[_R_MEAS + i] = meas[i]
     for i in range(4):
-        r[51 + N_MEAS + i] = out[CL.O_GUID + i]
+        r[_R_GUID + i] = out[CL.O_GUID + i]
 
 
 # The tick loop stays one body: the wind, sensor, physics and statistics steps written as separate njit functions cost
@@ -125,7 +138,7 @@ def run_ticks(n: int, t: float, row0: int, log: np.ndarray, log_row: int, settin
             turbulence_update(turb, turb_sigma, turb_tc, dt, turb_noise[row0 + k])
         gust_sum(t, gusts, gust)
         for i in range(3):
-            base[6 + i] = wind_mean[i] + turb[i] + gust[i]
+            base[_D_WIND + i] = wind_mean[i] + turb[i] + gust[i]
         # the measurement the cascade sees: each group as its fault says
         measure(y, sens_noise[row0 + k], sigma, meas)
         for grp in range(S.N_FAULTS):

@@ -31,13 +31,12 @@ Links
     MISSION_ITEM_REACHED, PARAM_VALUE changes) go everywhere. An extra HEARTBEAT goes out at once on every mode or
     arming change.
 Winch
-    With a :class:`~fahex_sitl.sitl.vehicle.winch.Winch` (``--payload``), commands addressed to compid 169 go to it and are
-    answered from 169; its HEARTBEAT and WINCH_STATUS go out from 169 (docs/mavlink.md, "Winch").
+    With a :class:`~.winch.Winch` (``--payload``), commands addressed to compid 169 go to it and are answered from
+    169; its HEARTBEAT and WINCH_STATUS go out from 169 (docs/mavlink.md, "Winch").
 Telemetry
-    Per-link intervals (defaults :data:`DEFAULT_RATES_HZ`, plus the streams of
-    :mod:`~fahex_sitl.sitl.vehicle.telemetry_streams`, off until asked for), changed by SET_MESSAGE_INTERVAL (−1 off,
-    0 default) and by the legacy REQUEST_DATA_STREAM. The snapshot is built once per step in which a message is due,
-    and shared by every link. A non-finite state (a diverged loop) skips the message it breaks, never crashes.
+    Per-link intervals (defaults :data:`~.telemetry.DEFAULT_RATES_HZ`, plus the streams of :mod:`.telemetry_streams`,
+    off until asked for), changed by SET_MESSAGE_INTERVAL (−1 off, 0 default) and by the legacy REQUEST_DATA_STREAM.
+    The snapshot is built once per step in which a message is due, and shared by every link. A non-finite state (a diverged loop) skips the message it breaks, never crashes.
 Announcements
     Every STATUSTEXT the vehicle broadcasts (the autopilot's texts, command verdicts, the mission server's, the
     winch's), every item reached and every landed-state change is also kept as a typed event
@@ -189,7 +188,8 @@ class MavlinkVehicle:
 
     def take_announcements(self) -> list[Event]:
         """What the vehicle announced since the last call, as typed events (module docstring): a
-        :class:`~fahex_sitl.mavlink.messages.StatusText` per STATUSTEXT, :class:`ItemReached`, :class:`LandedChanged`."""
+        :class:`~fahex_sitl.mavlink.messages.StatusText` per STATUSTEXT, :class:`ItemReached` and
+        :class:`LandedChanged`."""
         said = self.announce.take()
         if self.winch is not None:
             said += self.winch.announce.take()
