@@ -19,18 +19,23 @@ def _numba_cache_dir() -> None:
 
     numba's own cache invalidates a function only when *its* file changes, not when a function it calls from
     another module does, so an edited model could silently run stale machine code. Keying the cache directory on a
-    hash of the package sources removes that hazard. ``NUMBA_CACHE_DIR`` set by the user wins.
+    hash of the package sources removes that hazard. ``NUMBA_CACHE_DIR`` set by the user moves the cache: the keyed
+    folder is made inside it (a value that already ends in the key, as a child process inherits it, is kept).
     """
-    if "NUMBA_CACHE_DIR" in os.environ:
-        return
     h = hashlib.sha1()
     root = Path(__file__).resolve().parent
     for sub in ("model", "control", "allocation", "sim", "sitl"):  # the compiled tick path and what it reads
-        for p in sorted((root / sub).glob("*.py")):
-            h.update(p.name.encode())
+        for p in sorted((root / sub).rglob("*.py")):
+            h.update(str(p.relative_to(root)).encode())
             h.update(p.read_bytes())
-    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fahex_sitl" / "numba"
-    path = str(base / h.hexdigest()[:16])
+    key = h.hexdigest()[:16]
+    user = os.environ.get("NUMBA_CACHE_DIR")
+    if user and Path(user).name == key:
+        return
+    if user:
+        path = str(Path(user) / key)
+    else:
+        path = str(Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fahex_sitl" / "numba" / key)
     os.environ["NUMBA_CACHE_DIR"] = path
     if "numba" in sys.modules:  # numba already imported: its config was read, set it directly
         sys.modules["numba"].config.CACHE_DIR = path

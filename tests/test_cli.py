@@ -1,6 +1,7 @@
 """The command line: figures and --json output of the foundation commands."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -53,3 +54,18 @@ def test_scenario_metrics_have_units_and_named_disturbances():
     assert "at   15.0 s, force x -1.80 N for 4 s: peak error" in r.stdout
     assert "at   11.0 s, payload kick x +4.00 rad/s: peak error" in r.stdout
     assert "at   57.0 s, force y -1.50 N from then on: peak error" in r.stdout
+
+
+def test_numba_cache_is_keyed_on_the_sources_also_in_a_user_cache_dir(tmp_path):
+    """numba checks only a function's own file, so the cache folder carries a hash of the tick path's sources: with
+    NUMBA_CACHE_DIR set too (a user's folder holds one keyed folder per version), and a child process that inherits
+    the keyed value keeps it instead of nesting another key."""
+    code = "import os, fahex_sitl; print(os.environ['NUMBA_CACHE_DIR'])"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    keyed = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                           check=True).stdout.strip()
+    assert Path(keyed).parent == tmp_path and len(Path(keyed).name) == 16
+    env["NUMBA_CACHE_DIR"] = keyed
+    child = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                           check=True).stdout.strip()
+    assert child == keyed
