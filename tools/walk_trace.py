@@ -8,10 +8,13 @@
     ``fahex-sitl scenario`` on a short scenario (4 s: a waypoint, a force disturbance), traced from ``main``.
 
 A room is a module of the package (with ``--packages``, a package: a folder, or a module directly in
-``fahex_sitl/``). Every call from one room into another is
-an arrow of the walk; an arrow into a room on a higher floor than the caller's is a climb back (floors from the
-import graph, :mod:`import_graph`: a module one floor above the highest module it imports). Prints, per walk, the
-rooms visited, the arrows in the order they were first taken, and the climbs::
+``fahex_sitl/``). A call from one room into another goes through a door, (caller room, caller function, callee room,
+callee function): a loop that calls the same function a thousand times uses one door, a room entered from three
+places has three. Figures per walk: the rooms visited, the visits (doors taken), and the climbs back: doors into a
+room on a higher floor than the caller's (floors from the import graph, ``import_graph.heights``: a module one
+floor above the highest module it imports, so a call through a handler table or a callback into the module that
+imports the caller's is a climb). Prints, per walk, the rooms and how many doors lead into each, the arrows between
+rooms in the order first taken, and every climbing door::
 
     python tools/walk_trace.py                 # both walks
     python tools/walk_trace.py command --json  # one, as JSON
@@ -19,7 +22,6 @@ rooms visited, the arrows in the order they were first taken, and the climbs::
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import json
@@ -209,7 +211,9 @@ def report(walk: Walk, floors: dict[str, int]) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    from fahex_sitl.argtypes import OneLineParser
+
+    p = OneLineParser(prog="walk_trace.py", description=__doc__.split("\n\n")[0])
     p.add_argument("walks", nargs="*", help=f"which walks ({', '.join(WALKS)}; default all)")
     p.add_argument("--packages", action="store_true", help="rooms are packages (folders) instead of modules")
     p.add_argument("--json", action="store_true")
