@@ -77,6 +77,9 @@ class Announcements:
         self._said.append(event)
 
     def take(self) -> list[Any]:
-        """Everything said and noted since the last call, in order."""
-        out, self._said = self._said, []
+        """Everything said and noted since the last call, in order (do not change the list: when nothing was said
+        it is the collector's own empty one, so that asking at every turn of a loop costs nothing)."""
+        out = self._said
+        if out:
+            self._said = []
         return out

@@ -192,7 +192,9 @@ class MavlinkVehicle:
         :class:`LandedChanged`."""
         said = self.announce.take()
         if self.winch is not None:
-            said += self.winch.announce.take()
+            more = self.winch.announce.take()
+            if more:
+                said = said + more
         return said
 
     # ---- I/O -----------------------------------------------------------------------------------------------------
