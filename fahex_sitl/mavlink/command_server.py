@@ -150,13 +150,16 @@ class CommandServer:
         self.stamp = stamp
         self.announce = Announcements() if announce is None else announce
         self._cache: dict[tuple, tuple[float, int]] = {}   # key → (wall time, result)
+        self._received: tuple[Command, tuple] | None = None   # the last command received and its cache key
 
     def receive(self, msg: Any, now: float, link: int) -> tuple[Command, list[Out] | None]:
         """One COMMAND_LONG / COMMAND_INT (already known to be addressed to us): ``(command, None)`` to execute, or
         ``(command, [the first ACK])`` for a retry of one answered within the duplicate window."""
         cmd = Command.of(msg)
         self.counters["commands"] += 1
-        cached = self._cache.get(_key(cmd))
+        key = _key(cmd)
+        self._received = (cmd, key)
+        cached = self._cache.get(key)
         if cached is not None and self._is_retry(cmd, now - cached[0]):
             self.counters["commands_duplicate"] += 1
             return cmd, [Out(link, self.stamp(ack_msg(cmd, cached[1])))]
@@ -172,7 +175,8 @@ class CommandServer:
         otherwise); the result is kept for retries."""
         if len(self._cache) > _CACHE_PRUNE_AT:
             self._cache = {k: v for k, v in self._cache.items() if now - v[0] <= DUPLICATE_WINDOW_S}
-        self._cache[_key(cmd)] = (now, int(result))
+        got = self._received
+        self._cache[got[1] if got is not None and got[0] is cmd else _key(cmd)] = (now, int(result))
         out = [Out(link, self.stamp(ack_msg(cmd, result)))]
         if text:
             severity = C.MAV_SEVERITY_INFO if result == C.MAV_RESULT_ACCEPTED else C.MAV_SEVERITY_WARNING
