@@ -281,7 +281,7 @@ def test_the_vehicle_serves_logs_and_ftp_on_the_link_asked(flown):
     wall = [100.0]
     clock = BootClock(source=lambda: wall[0])
     mav = MavlinkVehicle(v.ap, v.params, clock, sysid=1, n_links=2)
-    logger, mav.file_services = file_services(v.ap, mav, v.params, first.parent.parent, sysid=1)
+    logger, mav.file_services = file_services(v.ap, v.params, first.parent.parent, sysid=1)
     item = MissionItem(0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 2.0, 0.0,
                        math.nan, DEFAULT_HOME.lat_e7 + 1000, DEFAULT_HOME.lon_e7, 12.0)
     assert mav.preload(Mission.from_items([item]))[0]

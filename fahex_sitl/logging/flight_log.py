@@ -29,7 +29,8 @@ payload_status (this vehicle's own)    100 ms     cable payload: attached, cable
 
 Timestamps are simulated microseconds since the start of the simulation (PX4 SITL's lockstep clock). The file
 carries the parameters at arming (``P``), PX4's information keys (``sys_name``, ``ver_sw``, ``time_ref_utc``, ...)
-and every broadcast STATUSTEXT as a logged string (``L``). Only :mod:`fahex_sitl.sitl.process.daemon` drives this module.
+and every text the vehicle broadcast (its STATUSTEXT, as the vehicle announced it) as a logged string (``L``). Only
+:mod:`fahex_sitl.sitl.process.daemon` drives this module.
 """
 
 from __future__ import annotations

@@ -34,6 +34,8 @@ from typing import Any, Callable, Iterable, Iterator
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from .messages import statustext_msg
+
 __all__ = [
     "REAL32", "INT32", "ParamSpec", "SetResult", "ParamStore", "ParamServer",
     "encode_param_value", "decode_param_value", "param_value_msg",
@@ -307,10 +309,6 @@ def param_value_msg(store: ParamStore, index: int) -> mavlink.MAVLink_param_valu
         len(store), index)
 
 
-def _statustext(text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> mavlink.MAVLink_statustext_message:
-    return mavlink.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:50])
-
-
 def _param_id(msg: Any) -> str:
     pid = msg.param_id
     if isinstance(pid, (bytes, bytearray)):
@@ -429,17 +427,17 @@ class ParamServer:
         index = int(msg.param_index)
         if index >= 0:
             if index >= len(self.store):
-                return [_statustext(f"Param index {index} out of range ({len(self.store)})")]
+                return [statustext_msg(f"Param index {index} out of range ({len(self.store)})")]
             return [param_value_msg(self.store, index)]
         name = _param_id(msg)
         if name not in self.store:
-            return [] if name in _SILENT_UNKNOWN else [_statustext(f"Unknown parameter {name}")]
+            return [] if name in _SILENT_UNKNOWN else [statustext_msg(f"Unknown parameter {name}")]
         return [param_value_msg(self.store, self.store.index(name))]
 
     def _on_set(self, msg: Any) -> list:
         name = _param_id(msg)
         if name not in self.store:
-            return [_statustext(f"Unknown parameter {name}")]
+            return [statustext_msg(f"Unknown parameter {name}")]
         index = self.store.index(name)
         ptype = int(msg.param_type)
         try:
@@ -452,5 +450,5 @@ class ParamServer:
         if not any(m.param_index == index for m in out):
             out.append(param_value_msg(self.store, index))
         if not result.ok:
-            out.append(_statustext(f"{name}: {result.reason}"))
+            out.append(statustext_msg(f"{name}: {result.reason}"))
         return out

@@ -147,7 +147,7 @@ def build_stack(*, vehicle=None, controllers: Path | None = None, home: GeoPoint
     mav = MavlinkVehicle(autopilot, store, clock, sysid=sysid, n_links=n_links, winch=winch)
     flight_log = None
     if log_dir is not None:
-        flight_log, mav.file_services = file_services(autopilot, mav, store, log_dir, sysid, announce)
+        flight_log, mav.file_services = file_services(autopilot, store, log_dir, sysid, announce)
     if plan is not None:
         ok, reason = mav.preload(plan)
         if not ok:
@@ -200,7 +200,7 @@ def _warm_up(make_loop: Callable[[], Any], cold: bool, estimate: float, log: Cal
             log(f"compiled in {time.perf_counter() - t0:.0f} s")
 
 
-def file_services(autopilot, mav, params, log_dir: Path, sysid: int, announce: Callable[[str], None] | None = None):
+def file_services(autopilot, params, log_dir: Path, sysid: int, announce: Callable[[str], None] | None = None):
     """(the flight logger, the file services: log download and MAVFTP with the parameter file and the mission)."""
     from ...logging.flight_log import FlightLogger
     from ...mission.files import PlannedHome, format_plan
