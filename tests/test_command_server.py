@@ -1,7 +1,8 @@
 """The generic MAVLink command protocol (:mod:`fahex_sitl.mavlink.command_server`) on its own: a handler table of plain
 functions, no vehicle. One ACK per command to its sender, UNSUPPORTED without a handler, DENIED (and a STATUSTEXT)
 when the parameters break the handler, retries answered from the cache and not executed again, request commands
-always served, COMMAND_INT x/y decoded, and the result code passed through as the handler gave it."""
+always served, COMMAND_INT x/y decoded, the refusals made before any handler (±inf, frames, PX4's sentinels), and
+the result code passed through as the handler gave it."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from fahex_sitl.mavlink.command_server import (  # noqa: E402
-    DUPLICATE_WINDOW_INT_S, DUPLICATE_WINDOW_S, CommandServer, Out,
+    DUPLICATE_WINDOW_INT_S, DUPLICATE_WINDOW_S, GLOBAL_FRAMES, CommandServer, Out,
 )
 from fahex_sitl.mission.items import INT32_MAX  # noqa: E402
 
@@ -102,19 +103,56 @@ def test_retries_answered_once_executed_once():
     assert len(calls) == 5
 
 
+def _int(frame: int, cmd: int, x: int, y: int, z: float = 0.0, p=(0, 0, 0, 0)):
+    return _wire(M.MAVLink_command_int_message(1, 1, frame, cmd, 0, 0, *p, x, y, z))
+
+
 def test_command_int_decoded_and_deduplicated():
     srv, calls = _server()
-    msg = _wire(M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION,
-                                              0, 0, -1, 0, 0, math.nan, 473977420, INT32_MAX, 12.5))
+    msg = _int(M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 473977420, 85455940, 12.5,
+               (-1, 0, 0, math.nan))
     srv.handle(msg, 10.0, 0)
     (c,) = calls
-    assert c.is_int and c.relative_alt and c.src == GCS
-    assert abs(c.p[4] - 47.397742) < 1e-7 and math.isnan(c.p[5]) and c.p[6] == 12.5   # 1e-7: the e7 quantum
+    assert c.is_int and c.relative_alt and c.global_frame and c.src == GCS
+    assert abs(c.p[4] - 47.397742) < 1e-7 and abs(c.p[5] - 8.545594) < 1e-7 and c.p[6] == 12.5   # the e7 quantum
     srv.handle(msg, 10.0 + 0.5 * DUPLICATE_WINDOW_INT_S, 0)     # identical COMMAND_INT this soon: a retry
     assert len(calls) == 1
     srv.handle(msg, 10.0 + 1.5 * DUPLICATE_WINDOW_INT_S, 0)
     assert len(calls) == 2
-    local = _wire(M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_LOCAL_NED, M.MAV_CMD_DO_REPOSITION,
-                                                0, 0, 0, 0, 0, 0, 25000, -10000, -3.0))
-    srv.handle(local, 30.0, 0)
-    assert calls[-1].p[4:] == (2.5, -1.0, -3.0) and not calls[-1].relative_alt   # local frames: metres · 1e4
+    # not given: x and y both INT32_MAX (PX4); one alone is a value (214.7°, for the handler to refuse)
+    srv.handle(_int(M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, INT32_MAX, INT32_MAX), 20.0, 0)
+    assert math.isnan(calls[-1].p[4]) and math.isnan(calls[-1].p[5])
+    srv.handle(_int(M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 473977420, INT32_MAX), 21.0, 0)
+    assert abs(calls[-1].p[5] - 214.7483647) < 1e-7
+    # a command without a position in a local frame: x/y are metres · 1e4
+    srv.handle(_int(M.MAV_FRAME_LOCAL_NED, M.MAV_CMD_REQUEST_MESSAGE, 25000, -10000, -3.0), 30.0, 0)
+    assert calls[-1].p[4:] == (2.5, -1.0, -3.0) and not calls[-1].relative_alt
+
+
+def test_refusals_before_the_handler():
+    """±inf, COMMAND_INT positions in a frame that is not global, INT32_MAX in a COMMAND_LONG's param5/6 and a NaN
+    sent as integer x/y are refused before the handler runs, each with its result and a STATUSTEXT saying why."""
+    srv, calls = _server()
+    cases = [
+        (_long(M.MAV_CMD_NAV_LAND, 0, 0, 0, math.inf), M.MAV_RESULT_DENIED, "NAV_LAND: param4 is infinite"),
+        (_long(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, 0, 0, 0, -math.inf), M.MAV_RESULT_DENIED, "param7 is infinite"),
+        (_long(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, 0, float(INT32_MAX), float(INT32_MAX), 10), M.MAV_RESULT_DENIED,
+         "param5/6 are INT32_MAX"),
+        (_int(M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 0x7FF80000, 0x7FF80000), M.MAV_RESULT_DENIED,
+         "NaN sent as integers"),
+        (_int(M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_NAV_LAND, 0, 0, math.inf), M.MAV_RESULT_DENIED, "param7"),
+    ]
+    for frame in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_FRD, M.MAV_FRAME_MISSION,
+                  M.MAV_FRAME_LOCAL_ENU, 19, 200):
+        for cmd in (M.MAV_CMD_DO_REPOSITION, M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_TAKEOFF):
+            cases.append((_int(frame, cmd, 100000, 100000, 10.0), M.MAV_RESULT_UNSUPPORTED, "unsupported"))
+    for i, (msg, result, why) in enumerate(cases):
+        out = srv.handle(msg, 100.0 + 10 * i, 0)
+        assert _ack(out).msg.result == result, (msg, out)
+        (text,) = [o for o in out if o.msg.get_type() == "STATUSTEXT"]
+        assert why in _text(text.msg), (why, _text(text.msg))
+    assert _text(text.msg) == "NAV_TAKEOFF: frame 200 unsupported"
+    assert not calls and srv.counters["commands_refused"] == len(cases)
+    for frame in sorted(GLOBAL_FRAMES):                           # every global frame reaches the handler
+        srv.handle(_int(frame, M.MAV_CMD_DO_REPOSITION, 473977420, 85455940, 10.0), 1000.0 + frame, 0)
+    assert len(calls) == len(GLOBAL_FRAMES)

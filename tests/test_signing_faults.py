@@ -89,14 +89,15 @@ def test_a_forged_packet_changes_no_link_state():
         link.set_signing(KEY)
         ping = good.command_long_encode(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
         assert [m.get_type() for m in link.parse(bytes(ping.pack(good)))] == ["COMMAND_LONG"]
-        sg = link.rx.signing
-        before = (dict(sg.stream_timestamps), sg.timestamp, sg.goodsig_count, dict(link.peers))
+        sg, counts = link.signing, link.rx.signing          # the vehicle's state; the link's counters
+        before = (dict(sg.stream_timestamps), sg.timestamp, counts.goodsig_count, dict(link.peers))
+        assert sg.stream_timestamps                          # the good packet's stream is known
         sender.send(_forged(245, 190, 1, HOUR), [link.local])
         time.sleep(0.05)
         for addr, data in link.receive(1.0):
             assert [m.get_type() for m in link.parse(data)] == ["BAD_DATA"]
-        assert (dict(sg.stream_timestamps), sg.timestamp, sg.goodsig_count, dict(link.peers)) == before
-        assert sg.badsig_count == 1
+        assert (dict(sg.stream_timestamps), sg.timestamp, counts.goodsig_count, dict(link.peers)) == before
+        assert counts.badsig_count == 1
         # the real GCS's next packet is still fresh
         again = good.command_long_encode(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
         assert [m.get_type() for m in link.parse(bytes(again.pack(good)))] == ["COMMAND_LONG"]

@@ -5,9 +5,16 @@ wall time and the link index, and returns ``(verdict, extra)``: ``verdict`` has 
 ``text``, ``extra`` is a list of :class:`Out` to send after the ACK. The server (docs/mavlink.md, "Commands"):
 
 - answers every command with exactly one COMMAND_ACK addressed to the sender, on the link it came on, at once;
-- answers a command it has no handler for with ``MAV_RESULT_UNSUPPORTED``;
+- answers a command it has no handler for with ``MAV_RESULT_UNSUPPORTED`` (no STATUSTEXT: ground stations probe
+  with commands, as PX4 answers them);
+- refuses, before its handler sees it (:meth:`CommandServer.check`, after PX4's ``mavlink_receiver``): a parameter
+  that is ±inf (NaN is "not given", inf never a value: ``MAV_RESULT_DENIED``); a COMMAND_LONG whose param5 and
+  param6 are both INT32_MAX (COMMAND_INT's "not given" sent in the wrong message: DENIED); a COMMAND_INT whose x and
+  y are both ``0x7ff80000`` (a NaN sent as an integer: DENIED); a COMMAND_INT of a positional command
+  (:data:`POSITION_COMMANDS`) in a frame that is not global (:data:`GLOBAL_FRAMES`: ``MAV_RESULT_UNSUPPORTED``);
 - refuses a command whose parameters make its handler raise ``ValueError``, ``OverflowError`` or ``TypeError``
-  with ``MAV_RESULT_DENIED`` (the vehicle keeps flying);
+  with ``MAV_RESULT_DENIED`` (the vehicle keeps flying; counted as ``commands_errors``: a handler that lets that
+  happen is a bug);
 - broadcasts the verdict's text as a STATUSTEXT (WARNING for a refusal, INFO otherwise);
 - makes retries idempotent: a COMMAND_LONG with ``confirmation > 0`` identical (sender, command, frame, params, bit
   for bit) to one handled in the last :data:`DUPLICATE_WINDOW_S` seconds, or an identical COMMAND_INT within
@@ -16,6 +23,9 @@ wall time and the link index, and returns ``(verdict, extra)``: ``verdict`` has 
 
 Result codes pass through unchanged (``MAV_RESULT_IN_PROGRESS`` included): the ACK carries whatever the handler
 decided.
+
+COMMAND_INT x/y are degrees · 1e7 in global frames (metres · 1e4 in the others); both ``INT32_MAX`` means "not
+given" (NaN, NaN), as PX4 reads them; one alone is a value (and 214.7° is then out of range).
 """
 
 from __future__ import annotations
@@ -31,8 +41,9 @@ from pymavlink.dialects.v20 import common as mavlink
 from ..mission.items import INT32_MAX
 from .mission_server import statustext_msg
 
-__all__ = ["Out", "Command", "CommandServer", "Handler", "DUPLICATE_WINDOW_S", "DUPLICATE_WINDOW_INT_S",
-           "RELATIVE_FRAMES", "GLOBAL_FRAMES", "REQUEST_COMMANDS", "finite"]
+__all__ = ["Out", "Command", "CommandServer", "Handler", "Refusal", "DUPLICATE_WINDOW_S", "DUPLICATE_WINDOW_INT_S",
+           "RELATIVE_FRAMES", "GLOBAL_FRAMES", "REQUEST_COMMANDS", "POSITION_COMMANDS", "finite", "command_name",
+           "frame_name"]
 
 C = mavlink
 #: How long a COMMAND_LONG retry (``confirmation > 0``) is recognised as one (s).
@@ -46,10 +57,40 @@ RELATIVE_FRAMES = frozenset({C.MAV_FRAME_GLOBAL_RELATIVE_ALT, C.MAV_FRAME_GLOBAL
                              C.MAV_FRAME_GLOBAL_TERRAIN_ALT, C.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
 #: Frames whose COMMAND_INT x/y are degrees · 1e7 (else metres · 1e4).
 GLOBAL_FRAMES = frozenset({C.MAV_FRAME_GLOBAL, C.MAV_FRAME_GLOBAL_INT}) | RELATIVE_FRAMES
+#: Commands whose param5/6/7 (COMMAND_INT x/y/z) are a position (MAVLink common.xml: latitude, longitude,
+#: altitude): a COMMAND_INT of one of them is accepted in a global frame only. PX4 (main) accepts COMMAND_INT in
+#: ``MAV_FRAME_GLOBAL_INT`` alone, for every command; PX4 v1.15 ignores the frame.
+POSITION_COMMANDS = frozenset({C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_LOITER_UNLIM, C.MAV_CMD_NAV_LOITER_TURNS,
+                               C.MAV_CMD_NAV_LOITER_TIME, C.MAV_CMD_NAV_LAND, C.MAV_CMD_NAV_TAKEOFF,
+                               C.MAV_CMD_NAV_LOITER_TO_ALT, C.MAV_CMD_DO_ORBIT, C.MAV_CMD_DO_SET_HOME,
+                               C.MAV_CMD_DO_REPOSITION, C.MAV_CMD_DO_SET_ROI_LOCATION})
+#: COMMAND_INT x = y = this: the bits of a float NaN sent as an integer (PX4 refuses it).
+_NAN_AS_INT = 0x7FF80000
+#: float32 neighbours of INT32_MAX (2**31): a COMMAND_LONG param5/param6 in this range is COMMAND_INT's "not given".
+_F32_INT32_MAX = (2147483520.0, 2147483904.0)
 #: Commands that ask for data: always served, never answered from the duplicate cache.
 REQUEST_COMMANDS = frozenset({C.MAV_CMD_REQUEST_MESSAGE, C.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
                               C.MAV_CMD_GET_HOME_POSITION, C.MAV_CMD_SET_MESSAGE_INTERVAL,
                               C.MAV_CMD_GET_MESSAGE_INTERVAL})
+
+
+class Refusal(NamedTuple):
+    """The server's own verdict on a command it refuses before its handler (module docstring)."""
+
+    result: int
+    text: str
+
+
+def command_name(cmd: int) -> str:
+    """``MAV_CMD`` name without its prefix (``DO_REPOSITION``), or the number."""
+    entry = C.enums["MAV_CMD"].get(int(cmd))
+    return entry.name.removeprefix("MAV_CMD_") if entry is not None else str(int(cmd))
+
+
+def frame_name(frame: int) -> str:
+    """``MAV_FRAME`` name without its prefix (``LOCAL_NED``), or the number."""
+    entry = C.enums["MAV_FRAME"].get(int(frame))
+    return entry.name.removeprefix("MAV_FRAME_") if entry is not None else str(int(frame))
 
 
 class Out(NamedTuple):
@@ -83,15 +124,22 @@ class Command:
         """A COMMAND_INT whose altitude is relative to home."""
         return self.frame is not None and self.frame in RELATIVE_FRAMES
 
+    @property
+    def global_frame(self) -> bool:
+        """A COMMAND_INT in a global frame (x/y latitude/longitude)."""
+        return self.frame is not None and self.frame in GLOBAL_FRAMES
+
     @classmethod
     def of(cls, msg: Any) -> Command:
-        """Normalise a received COMMAND_LONG or COMMAND_INT (INT32_MAX x/y: not given, NaN)."""
+        """Normalise a received COMMAND_LONG or COMMAND_INT (x and y both INT32_MAX: not given, NaN)."""
         src = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
         if msg.get_type() == "COMMAND_INT":
             frame = int(msg.frame)
             scale = 1e-7 if frame in GLOBAL_FRAMES else 1e-4
-            x = math.nan if msg.x == INT32_MAX else msg.x * scale
-            y = math.nan if msg.y == INT32_MAX else msg.y * scale
+            if msg.x == INT32_MAX and msg.y == INT32_MAX:
+                x = y = math.nan
+            else:
+                x, y = msg.x * scale, msg.y * scale
             return cls(int(msg.command), (msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z), frame, src, 0)
         return cls(int(msg.command), (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
                                       msg.param7), None, src, int(msg.confirmation))
@@ -115,17 +163,21 @@ class CommandServer:
     Parameters
     ----------
     handlers : ``MAV_CMD → handler``; the table is :attr:`handlers` and may be extended after construction.
-    counters : where ``commands``, ``commands_duplicate`` and ``commands_unsupported`` are counted.
+    counters : where ``commands``, ``commands_duplicate``, ``commands_unsupported``, ``commands_refused`` (by
+        :meth:`check`) and ``commands_errors`` (a handler raised) are counted.
     always_served : commands never answered from the duplicate cache.
+    positional : commands whose COMMAND_INT must be in a global frame.
     stamp : applied to every message the server makes (the ACK, the STATUSTEXT) before it is returned: a component
         other than the autopilot marks its messages as its own with it.
     """
 
     def __init__(self, handlers: dict[int, Handler], counters: Counter | None = None, *,
-                 always_served: frozenset[int] = REQUEST_COMMANDS, stamp: Callable[[Any], Any] = lambda m: m):
+                 always_served: frozenset[int] = REQUEST_COMMANDS, positional: frozenset[int] = POSITION_COMMANDS,
+                 stamp: Callable[[Any], Any] = lambda m: m):
         self.handlers = handlers
         self.counters = Counter() if counters is None else counters
         self.always_served = frozenset(always_served)
+        self.positional = frozenset(positional)
         self.stamp = stamp
         self._cache: dict[tuple, tuple[float, int]] = {}   # key → (wall time, result)
 
@@ -142,11 +194,17 @@ class CommandServer:
         if handler is None:
             self.counters["commands_unsupported"] += 1
             return [Out(link, self.stamp(ack_msg(cmd, C.MAV_RESULT_UNSUPPORTED)))]
-        try:
-            verdict, extra = handler(cmd, now, link)
-            result, text = int(verdict.result), verdict.text
-        except (ValueError, OverflowError, TypeError) as err:   # malformed parameters: refuse, never crash
-            result, text, extra = C.MAV_RESULT_DENIED, f"Command {cmd.command}: {err}", []
+        refusal = self.check(cmd, msg)
+        if refusal is not None:
+            self.counters["commands_refused"] += 1
+            result, text, extra = refusal.result, refusal.text, []
+        else:
+            try:
+                verdict, extra = handler(cmd, now, link)
+                result, text = int(verdict.result), verdict.text
+            except (ValueError, OverflowError, TypeError) as err:   # malformed parameters: refuse, never crash
+                self.counters["commands_errors"] += 1
+                result, text, extra = C.MAV_RESULT_DENIED, f"Command {cmd.command}: {err}", []
         if len(self._cache) > _CACHE_PRUNE_AT:
             self._cache = {k: v for k, v in self._cache.items() if now - v[0] <= DUPLICATE_WINDOW_S}
         self._cache[key] = (now, result)
@@ -155,6 +213,23 @@ class CommandServer:
             severity = C.MAV_SEVERITY_INFO if result == C.MAV_RESULT_ACCEPTED else C.MAV_SEVERITY_WARNING
             out.append(Out(None, self.stamp(statustext_msg(text, severity))))
         return out + list(extra)
+
+    def check(self, cmd: Command, msg: Any) -> Refusal | None:
+        """The refusals every command gets before its handler (module docstring), or None."""
+        name = command_name(cmd.command)
+        for i, v in enumerate(cmd.p):
+            if isinstance(v, float) and math.isinf(v):
+                return Refusal(C.MAV_RESULT_DENIED, f"{name}: param{i + 1} is infinite")
+        if not cmd.is_int:
+            lo, hi = _F32_INT32_MAX
+            if lo <= cmd.p[4] <= hi and lo <= cmd.p[5] <= hi:
+                return Refusal(C.MAV_RESULT_DENIED, f"{name}: param5/6 are INT32_MAX")
+            return None
+        if msg.x == _NAN_AS_INT and msg.y == _NAN_AS_INT:
+            return Refusal(C.MAV_RESULT_DENIED, f"{name}: x/y are a NaN sent as integers")
+        if cmd.command in self.positional and not cmd.global_frame:
+            return Refusal(C.MAV_RESULT_UNSUPPORTED, f"{name}: frame {frame_name(cmd.frame)} unsupported")
+        return None
 
     def _is_retry(self, cmd: Command, age_s: float) -> bool:
         if cmd.command in self.always_served:

@@ -16,7 +16,10 @@ header is PX4's (``seq_number`` u16, ``session``, ``opcode``, ``size``, ``req_op
 ACK (128) or NAK (129) with the error code in ``data[0]``. As in PX4 there is one session (id 0): an open while it
 is in use is NAK ``NoSessionsAvailable``; a file's size is fixed when it is opened.
 
-Path confinement (:meth:`FtpServer.resolve`): the path is the data up to the first NUL, UTF-8; ``.`` and empty
+Names are bytes, as PX4 lists and opens them: a listing carries each name's bytes (UTF-8 or not), and a request
+path is the file system's bytes (decoded with :func:`os.fsdecode`).
+
+Path confinement (:meth:`FtpServer.resolve`): the path is the data up to the first NUL; ``.`` and empty
 parts are dropped; a ``..`` part is refused (NAK ``FileProtected``); the first part must name an entry of the root
 (anything else, e.g. ``/etc/passwd``, is NAK ``FileNotFound``); below ``/log`` the resolved real path (symlinks
 followed) must stay inside the log directory, else NAK ``FileProtected``. Listings show symlinks, like PX4 shows
@@ -113,10 +116,7 @@ class FtpServer:
     def resolve(self, raw: bytes) -> Node:
         """The node a request path names, or :class:`FtpError` (module docstring, "Path confinement")."""
         raw = bytes(raw).split(b"\0", 1)[0]
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError:
-            raise FtpError("FileNotFound") from None
+        text = os.fsdecode(raw)         # any bytes: a listed name that is not UTF-8 can be opened as listed
         parts = [p for p in text.split("/") if p not in ("", ".")]
         if any(p == ".." for p in parts):
             raise FtpError("FileProtected")
@@ -196,10 +196,11 @@ class FtpServer:
         self._session, self._burst = None, None
 
     def _entries(self, node: Node, with_time: bool = False) -> list[bytes]:
-        def item(kind: str, name: str, size: int = 0, mtime: float = 0.0) -> bytes:
+        def item(kind: str, name: str | bytes, size: int = 0, mtime: float = 0.0) -> bytes:
+            raw = os.fsencode(name)         # the name's bytes, whatever they are (PX4 lists names as bytes)
             if with_time:
-                return f"{kind}{name}\t{size}\t{int(mtime)}".encode()
-            return (f"{kind}{name}\t{size}" if kind == "F" else f"{kind}{name}").encode()
+                return kind.encode() + raw + f"\t{size}\t{int(mtime)}".encode()
+            return kind.encode() + raw + (f"\t{size}".encode() if kind == "F" else b"")
 
         if node.kind == "virtual":
             raise FtpError("FileNotFound")      # a file, not a directory
@@ -209,13 +210,15 @@ class FtpServer:
         if not node.path.is_dir():
             raise FtpError("FileNotFound")
         out = []
-        for entry in sorted(os.scandir(node.path), key=lambda e: e.name):
+        with os.scandir(os.fsencode(node.path)) as it:     # bytes names: a name that is not UTF-8 is listed too
+            entries = sorted(it, key=lambda e: e.name)
+        for entry in entries:
             name = entry.name
             if entry.is_symlink():
                 out.append(b"S")
             elif entry.is_dir(follow_symlinks=False):
                 st = entry.stat(follow_symlinks=False)
-                out.append(b"S" if name.startswith(".") else item("D", name, 0, st.st_mtime))
+                out.append(b"S" if name.startswith(b".") else item("D", name, 0, st.st_mtime))
             elif entry.is_file(follow_symlinks=False):
                 st = entry.stat(follow_symlinks=False)
                 out.append(item("F", name, st.st_size, st.st_mtime))

@@ -14,6 +14,7 @@ __all__ = ["TelemetryScheduler", "MIN_INTERVAL_S"]
 
 #: 500 Hz: the fastest a stream may be asked for
 MIN_INTERVAL_S = 0.002
+_INT32_MAX = 2**31 - 1
 
 
 class TelemetryScheduler:
@@ -66,11 +67,12 @@ class TelemetryScheduler:
         return self.set_interval(msg_id, 1e6 / hz if hz > 0 else -1, now)
 
     def interval_us(self, msg_id: int) -> int:
-        """GET_MESSAGE_INTERVAL semantics: µs, −1 if off, 0 if we cannot stream it."""
+        """GET_MESSAGE_INTERVAL semantics: µs, −1 if off, 0 if we cannot stream it; at most ``INT32_MAX``
+        (MESSAGE_INTERVAL's field), whatever interval was set."""
         if int(msg_id) not in self.defaults:
             return 0
         iv = self._interval.get(int(msg_id))
-        return -1 if iv is None else int(round(iv * 1e6))
+        return -1 if iv is None else min(int(round(iv * 1e6)), _INT32_MAX)
 
     def due(self, now: float) -> list[int]:
         """Message ids due at ``now`` (their schedules advance)."""

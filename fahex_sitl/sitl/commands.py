@@ -12,6 +12,14 @@ REQUEST_AUTOPILOT_CAPABILITIES and GET_HOME_POSITION.
 NAV_TAKEOFF param7 (docs/mavlink.md): NaN → MIS_TAKEOFF_ALT; COMMAND_INT with a relative frame → relative; a value
 above home's AMSL altitude → AMSL (PX4/QGC); otherwise relative (MAVProxy ``takeoff 10``), with a STATUSTEXT saying
 so.
+
+Checks, as PX4's Commander and Navigator make them, before anything changes (the command server has already
+refused ±inf parameters and COMMAND_INT positions in a frame that is not global): NaN is "not given" (keep the
+current value, or the documented default); a latitude outside [−90, 90] or a longitude outside [−180, 180] is
+DENIED; altitude targets must lie in the envelope of :mod:`.autopilot.envelope` (between the ground and
+``ALT_CEILING_M`` above it); SET_MESSAGE_INTERVAL takes −1, 0 or an interval up to ``INT32_MAX`` µs (what
+MESSAGE_INTERVAL can carry). Every refusal says why in its STATUSTEXT, except UNSUPPORTED for a message the vehicle
+does not make (ground stations probe with those requests; PX4 answers them silently too).
 """
 
 from __future__ import annotations
@@ -25,9 +33,13 @@ from ..mavlink.command_server import Command, Handler, Out, finite
 from ..mavlink.mission_server import statustext_msg
 from .autopilot import FORCE_ARM_MAGIC, FORCE_ARM_QGC, Verdict, mode_from_px4
 
-__all__ = ["command_table"]
+__all__ = ["command_table", "INT32_MAX_US"]
 
 C = mavlink
+#: Longest SET_MESSAGE_INTERVAL interval (µs): MESSAGE_INTERVAL.interval_us is an int32, and INT32_MAX sent in
+#: the float param2 arrives as 2**31 (float32 rounding); it reads back as INT32_MAX.
+INT32_MAX_US = float(2**31)
+_REPOSITION_CHANGE_MODE = 1     # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, the only flag PX4 takes
 
 
 def command_table(mv) -> dict[int, Handler]:
@@ -68,6 +80,21 @@ def _arm(mv, c: Command, now: float, link: int):
     return Verdict(C.MAV_RESULT_DENIED, f"Arm/disarm: param1 {p1} must be 0 or 1"), []
 
 
+def _latlon_refusal(what: str, lat: float, lon: float) -> str | None:
+    """Why a given (finite) latitude/longitude is out of range, or None."""
+    if not -90.0 <= lat <= 90.0:
+        return f"{what}: latitude {lat:.7g} out of range"
+    if not -180.0 <= lon <= 180.0:
+        return f"{what}: longitude {lon:.7g} out of range"
+    return None
+
+
+def _given(lat: float, lon: float) -> bool:
+    """A position in param5/6: both finite (PX4: one NaN makes both "not given") and not the 0/0 that QGC and
+    MAVProxy send for "here"."""
+    return finite(lat) and finite(lon) and not (lat == 0.0 and lon == 0.0)
+
+
 def takeoff_altitude(c: Command, home_alt_m: float, default_m: float) -> tuple[float, str]:
     """Relative takeoff altitude from param7 (module docstring) and a note when it was guessed."""
     alt = float(c.p[6])
@@ -88,6 +115,10 @@ def _yaw(c: Command) -> float | None:
 
 
 def _takeoff(mv, c: Command, now: float, link: int):
+    if _given(c.p[4], c.p[5]):                   # a takeoff position: checked, then not used (takeoff is vertical)
+        refusal = _latlon_refusal("Takeoff", c.p[4], c.p[5])
+        if refusal:
+            return Verdict(C.MAV_RESULT_DENIED, refusal), []
     rel, note = takeoff_altitude(c, mv.ap.home.alt_m, float(mv.params["MIS_TAKEOFF_ALT"]))
     v = mv.ap.takeoff(rel, _yaw(c))
     extra = [Out(None, statustext_msg(note, C.MAV_SEVERITY_NOTICE))] if note and v.ok else []
@@ -95,7 +126,14 @@ def _takeoff(mv, c: Command, now: float, link: int):
 
 
 def _land(mv, c: Command, now: float, link: int):
-    return mv.ap.land(float(c.p[4]), float(c.p[5]), _yaw(c)), []
+    lat, lon = float(c.p[4]), float(c.p[5])
+    if _given(lat, lon):
+        refusal = _latlon_refusal("Land", lat, lon)
+        if refusal:
+            return Verdict(C.MAV_RESULT_DENIED, refusal), []
+    else:
+        lat = lon = math.nan
+    return mv.ap.land(lat, lon, _yaw(c)), []
 
 
 def _mission_start(mv, c: Command, now: float, link: int):
@@ -127,11 +165,15 @@ def _alt_z(ap, c: Command, alt: float) -> float | None:
 
 
 def _reposition(mv, c: Command, now: float, link: int):
+    if c.p[1] != _REPOSITION_CHANGE_MODE:        # PX4's Commander: the mode-change flag, and no other
+        return Verdict(C.MAV_RESULT_UNSUPPORTED, f"Reposition: param2 {c.p[1]:g} unsupported (1)"), []
     lat, lon = float(c.p[4]), float(c.p[5])
-    if not (finite(lat) and finite(lon)) or (lat == 0.0 and lon == 0.0):
+    if _given(lat, lon):
+        refusal = _latlon_refusal("Reposition", lat, lon)
+        if refusal:
+            return Verdict(C.MAV_RESULT_DENIED, refusal), []
+    else:
         lat = lon = math.nan
-    elif not (-90.0 < lat < 90.0 and -180.0 <= lon <= 180.0):
-        return Verdict(C.MAV_RESULT_DENIED, "Reposition: position out of range"), []
     speed = float(c.p[0]) if finite(c.p[0]) else -1.0
     return mv.ap.reposition(lat, lon, _alt_z(mv.ap, c, float(c.p[6])), _yaw(c), speed), []
 
@@ -142,11 +184,14 @@ def _change_speed(mv, c: Command, now: float, link: int):
 
 
 def _set_home(mv, c: Command, now: float, link: int):
-    if c.p[0] == 1.0:
+    if c.p[0] > 0.5:                             # PX4: param1 > 0.5 is "use the current position"
         return mv.ap.set_home_here(), []
     lat, lon, alt = float(c.p[4]), float(c.p[5]), float(c.p[6])
     if not (finite(lat) and finite(lon) and finite(alt)):
         return Verdict(C.MAV_RESULT_DENIED, "Set home: position missing"), []
+    refusal = _latlon_refusal("Set home", lat, lon)
+    if refusal:
+        return Verdict(C.MAV_RESULT_DENIED, refusal), []
     if c.relative_alt:
         alt += mv.ap.home.alt_m
     return mv.ap.set_home(lat, lon, alt), []
@@ -164,25 +209,42 @@ def _set_mission_current(mv, c: Command, now: float, link: int):
 
 
 # ---- telemetry requests --------------------------------------------------------------------------------------------
+def _message_id(what: str, v: float, limit: int = 0xFFFFFF) -> tuple[int | None, str]:
+    """A message id from a parameter (rounded, as PX4 does), or None and why not."""
+    if not finite(v):
+        return None, f"{what}: message id missing"
+    mid = int(math.floor(v + 0.5))
+    if not 0 <= mid <= limit:
+        return None, f"{what}: message id {mid} out of range"
+    return mid, ""
+
+
 def _set_message_interval(mv, c: Command, now: float, link: int):
-    if not (finite(c.p[0]) and finite(c.p[1])):
-        return Verdict(C.MAV_RESULT_DENIED), []
-    ok = mv.links[link].schedule.set_interval(int(c.p[0]), float(c.p[1]), now)
+    mid, why = _message_id("Set interval", c.p[0])
+    if mid is None:
+        return Verdict(C.MAV_RESULT_DENIED, why), []
+    interval = float(c.p[1])
+    if not finite(interval):
+        return Verdict(C.MAV_RESULT_DENIED, "Set interval: interval missing"), []
+    if interval > INT32_MAX_US:
+        return Verdict(C.MAV_RESULT_DENIED, f"Set interval: {interval:.4g} us > INT32_MAX"), []
+    ok = mv.links[link].schedule.set_interval(mid, interval, now)
     return Verdict(C.MAV_RESULT_ACCEPTED if ok else C.MAV_RESULT_UNSUPPORTED), []
 
 
 def _get_message_interval(mv, c: Command, now: float, link: int):
-    if not finite(c.p[0]):
-        return Verdict(C.MAV_RESULT_DENIED), []
-    mid = int(c.p[0])
+    mid, why = _message_id("Get interval", c.p[0], 0xFFFF)     # MESSAGE_INTERVAL.message_id is a uint16
+    if mid is None:
+        return Verdict(C.MAV_RESULT_DENIED, why), []
     iv = mv.links[link].schedule.interval_us(mid)
-    return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, C.MAVLink_message_interval_message(mid & 0xFFFF, iv))]
+    return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, C.MAVLink_message_interval_message(mid, iv))]
 
 
 def _request_message(mv, c: Command, now: float, link: int):
-    if not finite(c.p[0]):
-        return Verdict(C.MAV_RESULT_DENIED), []
-    msg = mv.produce(int(c.p[0]), now)
+    mid, why = _message_id("Request message", c.p[0])
+    if mid is None:
+        return Verdict(C.MAV_RESULT_DENIED, why), []
+    msg = mv.produce(mid, now)
     if msg is None:
         return Verdict(C.MAV_RESULT_UNSUPPORTED), []
     return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, msg)]

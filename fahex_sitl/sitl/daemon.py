@@ -224,7 +224,7 @@ class SitlDaemon:
                     if self.tlogs.active:
                         self.tlogs.received(msg.get_msgbuf(), ln.index)
                     if kind == "SETUP_SIGNING" and msg.target_system in (self.cfg.sysid, 0):
-                        self._setup_signing(msg)
+                        self._setup_signing(msg, ln, now)
                         continue
                     try:
                         outs = self.mav.handle(msg, now, ln.index)
@@ -234,9 +234,18 @@ class SitlDaemon:
                         continue
                     self._dispatch(outs, now)
 
-    def _setup_signing(self, msg: Any) -> None:
-        """SETUP_SIGNING: a new key for every link (an all-zero key turns signing off). Once signing is on, only a
-        correctly signed SETUP_SIGNING gets here: the parser has already rejected the rest."""
+    def _setup_signing(self, msg: Any, link, now: float) -> None:
+        """SETUP_SIGNING: a new key for every link (an all-zero key turns signing off), if the policy of
+        :func:`~fahex_sitl.mavlink.signing.setup_signing_refusal` takes it (signed with the current key, or on a
+        trusted link); else a STATUSTEXT says it was refused."""
+        from ..mavlink.mission_server import statustext_msg
+        from ..mavlink.signing import setup_signing_refusal
+
+        refusal = setup_signing_refusal(link.signing.on, link.cfg.trusted, link.cfg.name)
+        if refusal is not None:
+            self.counters["setup_signing_refused"] += 1
+            self._dispatch([(None, statustext_msg(refusal))], now)
+            return
         key = bytes(msg.secret_key)
         if not any(key):
             for ln in self.links:

@@ -15,6 +15,7 @@ Other units and types are ``MAV_RESULT_UNSUPPORTED``; a bad motor instance or a 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -62,6 +63,8 @@ class FailurePolicy:
         """MAV_CMD_INJECT_FAILURE, as a command handler (module docstring)."""
         if int(self.params["SYS_FAILURE_EN"]) != 1:
             return Verdict(C.MAV_RESULT_DENIED, "Failure injection disabled: set SYS_FAILURE_EN to 1"), []
+        if not all(math.isfinite(v) for v in c.p[:3]):
+            return Verdict(C.MAV_RESULT_DENIED, "Failure injection: unit, type and instance needed"), []
         unit, kind, inst = int(c.p[0]), int(c.p[1]), int(c.p[2])
         if unit == C.FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL:
             return self._signal(kind), []

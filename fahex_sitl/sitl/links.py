@@ -5,7 +5,11 @@ A link binds a local address and sends to its fixed remote (if any) and to the p
 port clients learnt (PX4 SITL conventions, docs/mavlink.md). A datagram is parsed on its own: MAVLink over UDP
 carries whole frames, so a partial frame at its end is dropped rather than allowed to swallow the next datagram.
 With a signing key, everything sent is signed and only correctly signed packets are accepted
-(:mod:`fahex_sitl.mavlink.signing`). :func:`ready` waits on every link's socket at once.
+(:mod:`fahex_sitl.mavlink.signing`): every frame, message ids pymavlink does not know included, is verified before
+anything uses it, against one :class:`~fahex_sitl.mavlink.signing.SigningState` that :func:`open_links` gives to
+all the links of a vehicle (a packet accepted on one link is a replay on every other). A link named trusted
+(``LinkConfig.trusted``, ``--signing-setup-link``) also lets an unsigned SETUP_SIGNING through, and nothing else.
+:func:`ready` waits on every link's socket at once.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any, Iterable
 
 from ..config import ConfigError
+from ..mavlink.signing import SigningState
 
 # pymavlink is imported when the first link is opened, so that registering the ``run`` sub-command costs the other
 # commands nothing.
@@ -26,15 +31,18 @@ __all__ = ["LinkConfig", "UdpLink", "open_links", "ready", "MAX_PEERS", "PEER_TI
 
 MAX_PEERS = 8
 PEER_TIMEOUT_S = 120.0
+_SETUP_SIGNING_ID = 256          # MAVLINK_MSG_ID_SETUP_SIGNING
 
 
 @dataclass(frozen=True)
 class LinkConfig:
-    """A UDP link: local address to bind, and the fixed remote it sends to (None: only peers that talk)."""
+    """A UDP link: local address to bind, the fixed remote it sends to (None: only peers that talk), and whether
+    the operator trusts it with SETUP_SIGNING (an unsigned one sets the key there)."""
 
     name: str
     bind: tuple[str, int]
     remote: tuple[str, int] | None = None
+    trusted: bool = False
 
 
 def _bound_socket(cfg: LinkConfig, avoid_ports: frozenset[int]) -> socket.socket:
@@ -63,8 +71,9 @@ class UdpLink:
     """One UDP socket serving one link: receive from anyone, send to the fixed remote and the recent peers."""
 
     def __init__(self, index: int, cfg: LinkConfig, sysid: int, compid: int = 1, unix_time=None,
-                 avoid_ports: frozenset[int] = frozenset()):
+                 avoid_ports: frozenset[int] = frozenset(), signing: SigningState | None = None):
         self.index = index
+        self.signing = SigningState() if signing is None else signing   # shared by the vehicle's links
         self.unix_time = unix_time or (lambda: time.time())   # the signing clock (Unix s; read at every packet)
         self.cfg = cfg
         self.sock = _bound_socket(cfg, avoid_ports)
@@ -92,21 +101,27 @@ class UdpLink:
 
     def set_signing(self, key: bytes, timestamp: int | None = None) -> None:
         """MAVLink 2 signing (devguide message_signing.md): sign everything sent, accept only correctly signed
-        packets with increasing timestamps (pymavlink's checks: a new stream at most one minute old)."""
+        packets with increasing timestamps, verified against the shared state (a new stream at most one minute
+        old). On a trusted link an unsigned SETUP_SIGNING is let through as well."""
         from ..mavlink.signing import SignatureVerifier, signing_timestamp as at
 
         ts = at(self.unix_time()) if timestamp is None else int(timestamp)
-        self.tx.signing.secret_key = key
+        sg = self.signing
+        sg.secret_key = bytes(key)
+        sg.timestamp = max(ts, int(sg.timestamp))
+        self.tx.signing.secret_key = sg.secret_key
         self.tx.signing.sign_outgoing = True
         self.tx.signing.link_id = self.index & 0xFF
         self.tx.signing.timestamp = max(ts, self.tx.signing.timestamp)
-        self.rx.signing.secret_key = key
-        self.rx.signing.timestamp = max(ts, self.rx.signing.timestamp)
-        self.rx.signing.allow_unsigned_callback = lambda _mav, _msgid: False
-        self.rx.check_signature = SignatureVerifier(self.rx.signing, self.unix_time)   # signature before state
+        self.rx.signing.secret_key = sg.secret_key      # pymavlink checks signatures while a key is set
+        trusted = self.cfg.trusted
+        setup = _SETUP_SIGNING_ID
+        self.rx.signing.allow_unsigned_callback = lambda _mav, msgid: trusted and msgid == setup
+        self.rx.check_signature = SignatureVerifier(sg, self.unix_time)   # signature before state
 
     def clear_signing(self) -> None:
         """Signing off: nothing signed, unsigned packets accepted again."""
+        self.signing.secret_key = None
         self.tx.signing.secret_key = None
         self.tx.signing.sign_outgoing = False
         self.rx.signing.secret_key = None
@@ -130,7 +145,7 @@ class UdpLink:
             except OSError:
                 self.counters["recv_errors"] += 1
                 break
-            if self.rx.signing.secret_key is None:    # signed link: only once a packet passed (note_peer)
+            if not self.signing.on:    # signed link: only once a packet passed verification (note_peer)
                 self.note_peer(addr, now)
             out.append((addr, data))
         return out
@@ -143,7 +158,9 @@ class UdpLink:
                 del self.peers[min(self.peers, key=self.peers.get)]
 
     def parse(self, data: bytes) -> list[Any]:
-        """MAVLink messages in one datagram (bad data and unknown ids are returned as such, to be counted)."""
+        """MAVLink messages in one datagram (bad data and unknown ids are returned as such, to be counted). With
+        signing on, a frame of an unknown id is verified here (pymavlink returns it unchecked): one that fails is
+        returned as BAD_DATA and counted as pymavlink counts a bad signature."""
         rx = self.rx
         rx.buf = bytearray()
         rx.buf_index = 0
@@ -156,7 +173,25 @@ class UdpLink:
             msgs = []
         if rx.buf_len() > 0:
             self.counters["truncated"] += 1
+        if self.signing.on:
+            msgs = [self._verified(m) if m.get_type().startswith("UNKNOWN_") else m for m in msgs]
         return msgs
+
+    def _verified(self, msg: Any) -> Any:
+        """An unknown-id frame if its signature verifies, else BAD_DATA (pymavlink's counters moved as for a known
+        id)."""
+        from pymavlink.dialects.v20 import common as mavlink
+        from ..mavlink.signing import verify_frame
+
+        sg = self.rx.signing
+        frame = bytes(msg.get_msgbuf())
+        if verify_frame(frame, self.rx.check_signature):
+            sg.goodsig_count += 1
+            return msg
+        if len(frame) > 2 and frame[0] == 0xFD and frame[2] & 0x01:
+            sg.badsig_count += 1
+        sg.reject_count += 1
+        return mavlink.MAVLink_bad_data(frame, "Invalid signature")
 
     def targets(self, now: float) -> list[tuple[str, int]]:
         for addr in [a for a, t in self.peers.items() if now - t > PEER_TIMEOUT_S]:
@@ -173,7 +208,7 @@ class UdpLink:
         if tx.signing.sign_outgoing:        # the timestamp follows the clock (fahex_sitl.mavlink.signing)
             from ..mavlink.signing import stamp_outgoing
 
-            tx.signing.timestamp = max(tx.signing.timestamp, self.rx.signing.timestamp)
+            tx.signing.timestamp = max(tx.signing.timestamp, int(self.signing.timestamp))
             stamp_outgoing(tx, self.unix_time())
         buf = msg.pack(tx)
         tx.seq = (tx.seq + 1) % 256
@@ -203,14 +238,16 @@ class UdpLink:
 
 
 def open_links(configs: Iterable[LinkConfig], sysid: int) -> list[UdpLink]:
-    """One :class:`UdpLink` per configuration, indexed in order; a port-0 link never takes a port that one of the
-    links sends to. If one cannot be opened, those already open are closed and its ConfigError raised."""
+    """One :class:`UdpLink` per configuration, indexed in order, all sharing one signing state; a port-0 link never
+    takes a port that one of the links sends to. If one cannot be opened, those already open are closed and its
+    ConfigError raised."""
     configs = tuple(configs)
     destinations = frozenset(lc.remote[1] for lc in configs if lc.remote is not None)
+    signing = SigningState()
     links: list[UdpLink] = []
     try:
         for i, lc in enumerate(configs):
-            links.append(UdpLink(i, lc, sysid, avoid_ports=destinations))
+            links.append(UdpLink(i, lc, sysid, avoid_ports=destinations, signing=signing))
     except BaseException:
         for ln in links:
             ln.close()

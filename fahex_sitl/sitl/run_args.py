@@ -19,7 +19,7 @@ import hashlib
 import math
 import signal
 import socket
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..config import ConfigError
@@ -140,6 +140,9 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
                         "setup'); unsigned, wrongly signed and replayed packets are then rejected and counted")
     p.add_argument("--signing-key-file", type=Path, default=None, metavar="FILE",
                    help="the same, read from a file (keeps the key off the command line)")
+    p.add_argument("--signing-setup-link", action="append", default=[], metavar="LINK",
+                   help="a link trusted with SETUP_SIGNING (gcs, api, listenN, outN; repeatable): an unsigned "
+                        "SETUP_SIGNING sets the key there. Elsewhere only one signed with the current key does")
     p.add_argument("--payload", action="store_true",
                    help="fly the cable-suspended payload (paper Sect. 5.1) on its winch, MAVLink component 169 "
                         "(MAV_CMD_DO_WINCH, WINCH_STATUS)")
@@ -173,6 +176,12 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
         raise ConfigError("command line", "", str(err)) from None
     if not links:
         raise ConfigError("command line", "", "no link left (--no-gcs and --no-api without --listen/--out)")
+    trusted = set(getattr(args, "signing_setup_link", None) or ())
+    unknown = sorted(trusted - {lc.name for lc in links})
+    if unknown:
+        raise ConfigError("--signing-setup-link", unknown[0],
+                          f"no such link (the links: {', '.join(lc.name for lc in links)})")
+    links = [replace(lc, trusted=lc.name in trusted) for lc in links]
     for lc in links:                     # before the compile, not after it
         if lc.remote is not None:
             try:

@@ -27,6 +27,7 @@ from ...model.rotation import quat_to_euler
 from .. import attitude_offboard as AO
 from ..geo import LocalFrame
 from . import failsafe as FS, guided
+from .envelope import above_ceiling, altitude_refusal
 from .commander import Commander
 from .events import OK, EventLog, Verdict, VehicleState, denied, rejected
 from .flight_tasks import make_tasks
@@ -152,9 +153,12 @@ class Autopilot:
 
     def takeoff(self, alt_rel_m: float, yaw: float | None = None) -> Verdict:
         """NAV_TAKEOFF: switch to Takeoff with a target ``alt_rel_m`` above home; accepted while disarmed (the climb
-        starts when armed), refused below 0.5 m."""
+        starts when armed), refused below 0.5 m and outside the altitude envelope (:mod:`.envelope`)."""
         if not (math.isfinite(alt_rel_m) and alt_rel_m >= 0.5):
             return denied(f"Takeoff: altitude {alt_rel_m:.1f} m too low")
+        refusal = altitude_refusal("Takeoff", self.home.alt_m + alt_rel_m, self.frame.origin.alt_m)
+        if refusal is not None:
+            return denied(refusal)
         if self.mode in (FlightMode.RTL, FlightMode.LAND) and self.airborne:
             return rejected(f"Takeoff denied in {self.mode.value}")
         self.nav_takeoff.set_target(alt_rel_m)
@@ -220,11 +224,12 @@ class Autopilot:
                         yaw_rate: float) -> bool:
         """SET_POSITION_TARGET_LOCAL_NED (pos in m) or, already converted to local NED, _GLOBAL_INT, as the MAVLink
         side passes it: decoded by :func:`fahex_sitl.sitl.offboard_messages.decode_position_target`. Returns False
-        if the setpoint is dropped (frame not supported, a used field not finite)."""
+        if the setpoint is dropped (frame not supported, a used field not finite, a position above the ceiling of
+        :mod:`.envelope`)."""
         from ..offboard_messages import decode_position_target
         sp = decode_position_target(frame, type_mask, pos, vel, yaw, yaw_rate, here=self.state.pos_ned,
                                     heading=self.state.yaw)
-        if sp is None:
+        if sp is None or (sp.pos_z is not None and above_ceiling(sp.pos_z)):
             return False
         self.offboard.position(wall, sp)
         return True

@@ -23,6 +23,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from ...mavlink.px4_modes import FlightMode
+from .envelope import ALT_CEILING_M
 from .task import FlightTask
 
 __all__ = ["FollowTask", "TARGET_TIMEOUT_S", "COURSE_MIN_SPEED"]
@@ -48,11 +49,14 @@ class FollowTask(FlightTask):
         self._lost_said = False
 
     def target(self, wall: float, lat: float, lon: float, alt: float, vel) -> bool:
-        """One FOLLOW_TARGET (degrees, AMSL m, NED m/s). Returns False (dropped) when the position is invalid."""
+        """One FOLLOW_TARGET (degrees, AMSL m, NED m/s). Returns False (dropped) when the position is invalid or
+        above the ceiling of :mod:`.envelope`."""
         if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
             return False
         frame = self.ap.frame
         alt = float(alt) if math.isfinite(alt) else frame.origin.alt_m
+        if alt - frame.origin.alt_m > ALT_CEILING_M:      # above the envelope's ceiling: dropped
+            return False
         meas = frame.to_ned(lat, lon, alt)
         v = np.asarray(vel, dtype=float)
         rs = min(max(float(self.ap.params["FLW_TGT_RS"]), 0.0), 0.99)

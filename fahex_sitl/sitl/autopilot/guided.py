@@ -8,6 +8,7 @@ import numpy as np
 
 from ...mavlink.px4_modes import FlightMode
 from ..geo import GeoPoint
+from .envelope import altitude_refusal
 from .events import OK, HomeChanged, Verdict, denied, rejected
 
 __all__ = ["Home", "reposition", "change_speed"]
@@ -24,11 +25,14 @@ class Home:
         self.ned = np.zeros(3)
 
     def set(self, lat: float, lon: float, alt: float) -> Verdict:
-        """DO_SET_HOME with a position (AMSL)."""
+        """DO_SET_HOME with a position (AMSL), within the altitude envelope (:mod:`.envelope`)."""
         try:
             point = GeoPoint(lat, lon, alt)
         except ValueError as err:
             return denied(f"Set home: {err}")
+        refusal = altitude_refusal("Set home", alt, self.frame.origin.alt_m)
+        if refusal is not None:
+            return denied(refusal)
         self.point = point
         self.ned = self.frame.to_ned(lat, lon, alt)
         self._events.emit(HomeChanged())
@@ -42,7 +46,12 @@ class Home:
 
 
 def reposition(ap, lat: float, lon: float, alt_z: float | None, yaw: float | None, speed: float = -1.0) -> Verdict:
-    """DO_REPOSITION: hold at a point (NaN lat/lon: here; ``alt_z`` NED z or None: current height)."""
+    """DO_REPOSITION: hold at a point (NaN lat/lon: here; ``alt_z`` NED z or None: the current target's height),
+    refused outside the altitude envelope (:mod:`.envelope`) and on the ground."""
+    if alt_z is not None:
+        refusal = altitude_refusal("Reposition", ap.frame.origin.alt_m - alt_z, ap.frame.origin.alt_m)
+        if refusal is not None:
+            return denied(refusal)
     if not (ap.armed and ap.airborne):
         return rejected("Reposition: not flying")
     xy = ap.frame.to_ned(lat, lon, ap.home.alt_m)[:2] if math.isfinite(lat) and math.isfinite(lon) else None

@@ -6,7 +6,7 @@ refused unless |v| < ``MPC_XY_VEL_MAX`` and v² < ``MPC_ACC_HOR`` · r, as PX4's
 (``ORBIT_YAW_BEHAVIOUR``; NaN: ``MC_ORBIT_YAW_MOD``), param4 (orbits) ignored as by PX4, param5/6 the centre (NaN:
 the current centre when orbiting, else the vehicle's position), param7 the altitude, **AMSL in every frame** (PX4:
 ``_global_local_alt0 - param7``, whatever the frame of a COMMAND_INT; MAVSDK's ``do_orbit`` sends an AMSL altitude
-in a frame named relative), NaN keeps the height.
+in a frame named relative), NaN keeps the height; at most the ceiling of :mod:`.envelope` (else DENIED).
 
 The vehicle first flies straight to the nearest point of the circle at ``MPC_XY_CRUISE`` (PX4's circle approach),
 then orbits: the tangential velocity plus a radial correction ``(r − |d|)`` per second, as PX4 does. Yaw: 0 front to
@@ -23,6 +23,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from ...mavlink.px4_modes import FlightMode
+from .envelope import altitude_refusal
 from .events import Verdict
 from .task import FlightTask
 
@@ -92,6 +93,9 @@ class OrbitTask(FlightTask):
             center = st.pos_ned[:2].copy()
         if math.isfinite(alt_amsl):
             z = float(-(alt_amsl - ap.frame.origin.alt_m))
+            refusal = altitude_refusal("Orbit", alt_amsl, ap.frame.origin.alt_m)
+            if refusal is not None:
+                return Verdict(M.MAV_RESULT_DENIED, refusal)
             if z > ap.home_ned[2] - 1.0:
                 return Verdict(M.MAV_RESULT_DENIED, f"Orbit: altitude {alt_amsl:.1f} m AMSL is less than 1 m "
                                                     "above home")
