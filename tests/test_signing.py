@@ -71,8 +71,10 @@ def test_signed_link_rejects_unsigned_forged_and_replayed(tmp_path):
 
 
 def test_setup_signing_turns_it_on(tmp_path):
+    """On a link the operator trusts (``--signing-setup-link``), an unsigned SETUP_SIGNING turns signing on."""
     port = free_udp_port()
-    with Sitl("--no-gcs", "--no-api", "--listen", f"127.0.0.1:{port}", tmp=tmp_path):
+    with Sitl("--no-gcs", "--no-api", "--listen", f"127.0.0.1:{port}", "--signing-setup-link", "listen0",
+              tmp=tmp_path):
         url = f"udpout:127.0.0.1:{port}"
         gcs = connect(url)
         gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)

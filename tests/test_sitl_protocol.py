@@ -594,6 +594,11 @@ def test_run_command_line_ports_instance_home_and_errors(tmp_path):
     assert links["listen0"] == (("0.0.0.0", 20999), None)
     assert cfg.sysid == 4 and cfg.home.yaw_deg == 90 and cfg.speedup == 0
     assert cfg.params == (("RTL_RETURN_ALT", 12.0),)
+    assert not any(lc.trusted for lc in cfg.links)
+    cfg = config_from_args(p.parse_args(["run", "--listen", "20999", "--signing-setup-link", "listen0"]))
+    assert [lc.name for lc in cfg.links if lc.trusted] == ["listen0"]
+    with pytest.raises(ConfigError, match="no such link"):
+        config_from_args(p.parse_args(["run", "--signing-setup-link", "listen0"]))
     for bad in (["--instance", "300"], ["--speedup", "-1"], ["--home", "91,0,0"], ["--out", "host:notaport"],
                 ["--param", "RTL_RETURN_ALT"], ["--no-gcs", "--no-api"]):
         with pytest.raises(ConfigError):

@@ -7,7 +7,8 @@ Takeoff
 Land
     Descend in place (MPC_LAND_SPEED below MPC_LAND_ALT2), land; the commander disarms after COM_DISARM_LAND.
 Return
-    Climb to max(RTL_RETURN_ALT, current), fly home, wait RTL_LAND_DELAY (< 0: forever), land.
+    Climb to max(RTL_RETURN_ALT, current), at most the ceiling of :mod:`.envelope`, fly home, wait RTL_LAND_DELAY
+    (< 0: forever), land.
 
 Land, Return and the mission's NAV_LAND share one descent: :func:`descend_or_landed`.
 """
@@ -20,6 +21,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from ...mavlink.px4_modes import FlightMode
+from .envelope import ALT_CEILING_M
 from .events import rejected
 from .task import FlightTask
 
@@ -166,6 +168,7 @@ class RtlTask(FlightTask):
             ap.setpoints.ground_idle(st)
             return
         self.z = min(float(ap.home_ned[2] - float(ap.params["RTL_RETURN_ALT"])), float(st.pos_ned[2]))
+        self.z = max(self.z, -ALT_CEILING_M)       # a home set high up: no higher than the envelope's ceiling
         self.phase = "climb"
         ap.setpoints.command(pos_xy=st.pos_ned[:2], pos_z=self.z)
         ap.setpoints.set_speed(float(ap.params["MPC_XY_CRUISE"]))
