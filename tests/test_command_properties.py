@@ -8,7 +8,9 @@ real MAVLink 2 frames packed and parsed, with 20 ms of simulated flight after ea
 same state, so a failure replays and shrinks to its smallest input. Parameters mix NaN, ±inf, ±0, small integers
 (mode numbers, message ids, enum values), float32 extremes, PX4's INT32 sentinels, positions near home and just out
 of range, and arbitrary float32s; COMMAND_INT frames run over every ``MAV_FRAME`` and beyond; targets over us, the
-broadcast address and another system.
+broadcast address and another system. Messages come with the entries into the modes they act in (a setpoint then
+Offboard; centred sticks then Position, Altitude or Stabilized; DO_ORBIT; Follow target), and each test asserts
+that those modes were reached.
 
 After every input:
 
@@ -248,8 +250,8 @@ def _unit_quaternion(tilt_deg: float, yaw_deg: float, axis: float) -> list[float
 
 
 def _message_strategies(param_names: list[str]):
-    """Every message the vehicle handles, plausible fields (a ground station flying it) with some replaced by
-    arbitrary ones (module docstring)."""
+    """Lists of messages: one of every message the vehicle handles, plausible fields (a ground station flying it)
+    with some replaced by arbitrary ones (module docstring), or the entry into a mode (a setpoint, then the mode)."""
     from fahex_sitl.mavlink.px4_modes import px4_custom_mode
 
     ids = st.sampled_from([b"", b"MIS_TAKEOFF_ALT", b"NOT_A_PARAM", b"\xff\xfe", b"A" * 16]) | \
@@ -293,8 +295,22 @@ def _message_strategies(param_names: list[str]):
     follow = st.builds(M.MAVLink_follow_target_message, st.integers(0, 2**40), U8, lat_e7, lon_e7,
                        _mut(st.floats(488, 520)), st.lists(speed, min_size=3, max_size=3), vec3,
                        st.lists(F, min_size=4, max_size=4), vec3, vec3, st.integers(0, 2**40))
-    flying = [set_mode, do_set_mode, local, local, global_int, attitude, attitude, manual, manual, follow]
-    return flying + [
+    flying = [set_mode, do_set_mode, local, global_int, attitude, manual, follow]
+    # a mode entered as a ground station enters it (a setpoint or the sticks first), for what follows to act in
+    custom = {m: px4_custom_mode(m) for m in FlightMode}
+    enter = st.one_of(
+        st.tuples(st.builds(M.MAVLink_set_position_target_local_ned_message, st.just(0), st.just(1), st.just(1),
+                            st.just(1), st.just(0b110111111000), st.floats(-10, 10), st.floats(-10, 10),
+                            st.floats(-15, -5), *[st.just(0.0)] * 8),
+                  st.just(M.MAVLink_set_mode_message(1, 1, custom[FlightMode.OFFBOARD]))),
+        st.tuples(st.builds(M.MAVLink_manual_control_message, st.just(1), st.just(0), st.just(0), st.just(500),
+                            st.just(0), st.just(0)),
+                  st.sampled_from([FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED]).map(
+                      lambda m: M.MAVLink_set_mode_message(1, 1, custom[m]))),
+        st.just((M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_ORBIT, 0, 8, 1, NAN, NAN, NAN, NAN, NAN),)),
+        st.just((M.MAVLink_set_mode_message(1, 1, custom[FlightMode.FOLLOW_TARGET]),)),
+    ).map(list)
+    singles = flying * 3 + [
         st.builds(M.MAVLink_request_data_stream_message, st.just(1), st.just(1), U8, U16, U8),
         st.builds(M.MAVLink_timesync_message, st.integers(-2**63, 2**63 - 1), st.integers(-2**63, 2**63 - 1)),
         st.builds(M.MAVLink_ping_message, st.integers(0, 2**64 - 1), st.integers(0, 2**32 - 1), U8, U8),
@@ -314,6 +330,7 @@ def _message_strategies(param_names: list[str]):
         st.builds(M.MAVLink_log_request_end_message, st.just(1), st.just(1)),
         st.builds(M.MAVLink_system_time_message, st.integers(0, 2**64 - 1), st.integers(0, 2**32 - 1)),
     ]
+    return st.one_of(st.sampled_from(singles).flatmap(lambda one: one.map(lambda m: [m])), enter)
 
 
 # ---- one input and the invariants after it --------------------------------------------------------------------
@@ -407,41 +424,44 @@ def _summary(stats: Counter, cpu_s: float) -> str:
 
 
 # ---- the properties --------------------------------------------------------------------------------------------
-def test_every_command_with_generated_parameters(template):
-    """>= 5,000 commands per run: every command the vehicle has (and unknown ones), generated parameters, every
-    frame, against the flying vehicle (module docstring)."""
+def _check_property(template: Bench, inputs, examples: int, on_ground: bool = False) -> Counter:
+    """Run ``examples`` hypothesis examples of ``inputs`` (a strategy of message lists) on copies of ``template``;
+    the counts of what was sent and seen."""
     stats: Counter = Counter()
-    commands = _commands(template)
 
-    @settings(max_examples=COMMAND_EXAMPLES, deadline=None, derandomize=True, database=None,
+    @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-    @given(st.lists(command_msg(commands), min_size=INPUTS_PER_EXAMPLE[0], max_size=INPUTS_PER_EXAMPLE[1]))
-    def run(inputs):
-        _run(template, inputs, stats)
+    @given(inputs)
+    def run(sequence):
+        _run(template, sequence, stats, on_ground)
 
     cpu = time.process_time()
     run()
     print("\n" + _summary(stats, time.process_time() - cpu))
-    assert stats["commands"] >= 5000
+    return stats
+
+
+def test_every_command_with_generated_parameters(template):
+    """>= 5,000 commands per run: every command the vehicle has (and unknown ones), generated parameters, every
+    frame, against the flying vehicle (module docstring)."""
+    inputs = st.lists(command_msg(_commands(template)), min_size=INPUTS_PER_EXAMPLE[0],
+                      max_size=INPUTS_PER_EXAMPLE[1])
+    stats = _check_property(template, inputs, COMMAND_EXAMPLES)
+    assert stats["commands"] >= 5000 and stats["accepted"] >= 1000 and stats["refused"] >= 1000
+    assert {"Orbit", "Return", "Land", "Mission", "Takeoff"} <= stats["modes"], stats["modes"]
 
 
 def test_every_message_handler_with_generated_fields(template):
     """Every message the vehicle handles (setpoints, modes, sticks, follow target, streams, time, FTP, logs,
     parameters, mission requests), generated fields, mixed with commands, against the flying vehicle."""
-    stats: Counter = Counter()
     names = [n for n in template.params.names if not n.startswith(FLIGHT_ENDING_PARAMS)]
-    strategies = _message_strategies(names) + [command_msg(_commands(template))]
-
-    @settings(max_examples=MESSAGE_EXAMPLES, deadline=None, derandomize=True, database=None,
-              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-    @given(st.lists(st.one_of(strategies), min_size=INPUTS_PER_EXAMPLE[0], max_size=INPUTS_PER_EXAMPLE[1]))
-    def run(inputs):
-        _run(template, inputs, stats)
-
-    cpu = time.process_time()
-    run()
-    print("\n" + _summary(stats, time.process_time() - cpu))
+    item = st.one_of(_message_strategies(names), command_msg(_commands(template)).map(lambda m: [m]))
+    inputs = st.lists(item, min_size=INPUTS_PER_EXAMPLE[0] * 2 // 3, max_size=INPUTS_PER_EXAMPLE[1] * 2 // 3).map(
+        lambda items: [m for group in items for m in group][:INPUTS_PER_EXAMPLE[1]])
+    stats = _check_property(template, inputs, MESSAGE_EXAMPLES)
     assert stats["messages"] >= 1500
+    # the modes in which setpoints and sticks act were reached (else this would not test them)
+    assert {"Offboard", "Position", "Altitude", "Orbit"} <= stats["modes"], stats["modes"]
 
 
 def test_failure_injection_with_generated_parameters():
@@ -449,23 +469,13 @@ def test_failure_injection_with_generated_parameters():
     other commands. Each command gets one ACK unless the MAVLink signal was failed (then only the command that
     restores it gets through, as documented), and no handler raises."""
     b = Bench(SYS_FAILURE_EN=1)
-    stats: Counter = Counter()
     units = st.sampled_from([float(u) for u in (0, 1, 2, 3, 4, 5, 100, 101, 102, 103, 104, 105, 106)]) | PARAM
     kinds = st.sampled_from([float(k) for k in range(9)]) | PARAM
     inject = st.builds(lambda u, k, i: M.MAVLink_command_long_message(1, 1, M.MAV_CMD_INJECT_FAILURE, 0, u, k, i,
                                                                       0, 0, 0, 0),
                        units, kinds, st.sampled_from([0.0, 1.0, 6.0, 7.0, -1.0]) | PARAM)
-
-    @settings(max_examples=60, deadline=None, derandomize=True, database=None,
-              suppress_health_check=[HealthCheck.too_slow])
-    @given(st.lists(inject | command_msg(_commands(b)), min_size=5, max_size=15))
-    def run(inputs):
-        _run(b, inputs, stats, on_ground=True)
-
-    cpu = time.process_time()
-    run()
-    print("\n" + _summary(stats, time.process_time() - cpu))
-    assert stats["commands"] >= 300
+    inputs = st.lists(inject | command_msg(_commands(b)), min_size=5, max_size=15)
+    assert _check_property(b, inputs, 60, on_ground=True)["commands"] >= 300
 
 
 # ---- the rules behind the properties, one by one ---------------------------------------------------------------

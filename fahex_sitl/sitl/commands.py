@@ -95,6 +95,15 @@ def _given(lat: float, lon: float) -> bool:
     return finite(lat) and finite(lon) and not (lat == 0.0 and lon == 0.0)
 
 
+def _position(what: str, c: Command) -> tuple[float, float, Verdict | None]:
+    """param5/6 as a position: (lat, lon), (NaN, NaN) when not given, and the refusal of one out of range."""
+    lat, lon = float(c.p[4]), float(c.p[5])
+    if not _given(lat, lon):
+        return math.nan, math.nan, None
+    refusal = _latlon_refusal(what, lat, lon)
+    return lat, lon, Verdict(C.MAV_RESULT_DENIED, refusal) if refusal else None
+
+
 def takeoff_altitude(c: Command, home_alt_m: float, default_m: float) -> tuple[float, str]:
     """Relative takeoff altitude from param7 (module docstring) and a note when it was guessed."""
     alt = float(c.p[6])
@@ -115,10 +124,9 @@ def _yaw(c: Command) -> float | None:
 
 
 def _takeoff(mv, c: Command, now: float, link: int):
-    if _given(c.p[4], c.p[5]):                   # a takeoff position: checked, then not used (takeoff is vertical)
-        refusal = _latlon_refusal("Takeoff", c.p[4], c.p[5])
-        if refusal:
-            return Verdict(C.MAV_RESULT_DENIED, refusal), []
+    refused = _position("Takeoff", c)[2]          # a takeoff position: checked, then not used (takeoff is vertical)
+    if refused:
+        return refused, []
     rel, note = takeoff_altitude(c, mv.ap.home.alt_m, float(mv.params["MIS_TAKEOFF_ALT"]))
     v = mv.ap.takeoff(rel, _yaw(c))
     extra = [Out(None, statustext_msg(note, C.MAV_SEVERITY_NOTICE))] if note and v.ok else []
@@ -126,13 +134,9 @@ def _takeoff(mv, c: Command, now: float, link: int):
 
 
 def _land(mv, c: Command, now: float, link: int):
-    lat, lon = float(c.p[4]), float(c.p[5])
-    if _given(lat, lon):
-        refusal = _latlon_refusal("Land", lat, lon)
-        if refusal:
-            return Verdict(C.MAV_RESULT_DENIED, refusal), []
-    else:
-        lat = lon = math.nan
+    lat, lon, refused = _position("Land", c)
+    if refused:
+        return refused, []
     return mv.ap.land(lat, lon, _yaw(c)), []
 
 
@@ -167,13 +171,9 @@ def _alt_z(ap, c: Command, alt: float) -> float | None:
 def _reposition(mv, c: Command, now: float, link: int):
     if c.p[1] != _REPOSITION_CHANGE_MODE:        # PX4's Commander: the mode-change flag, and no other
         return Verdict(C.MAV_RESULT_UNSUPPORTED, f"Reposition: param2 {c.p[1]:g} unsupported (1)"), []
-    lat, lon = float(c.p[4]), float(c.p[5])
-    if _given(lat, lon):
-        refusal = _latlon_refusal("Reposition", lat, lon)
-        if refusal:
-            return Verdict(C.MAV_RESULT_DENIED, refusal), []
-    else:
-        lat = lon = math.nan
+    lat, lon, refused = _position("Reposition", c)
+    if refused:
+        return refused, []
     speed = float(c.p[0]) if finite(c.p[0]) else -1.0
     return mv.ap.reposition(lat, lon, _alt_z(mv.ap, c, float(c.p[6])), _yaw(c), speed), []
 
