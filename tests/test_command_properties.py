@@ -62,8 +62,8 @@ pytestmark = pytest.mark.filterwarnings("ignore::hypothesis.errors.HypothesisWar
 
 HOVER_M = 10.0
 INPUTS_PER_EXAMPLE = (20, 30)
-COMMAND_EXAMPLES = 220            # x 25 commands on average: >= 5,000 commands per run (asserted)
-MESSAGE_EXAMPLES = 100
+COMMAND_EXAMPLES = 240            # x 25 commands: >= 5,000 commands a run (asserted), whatever the seed
+MESSAGE_EXAMPLES = 120
 #: How far roll or pitch may pass the tilt limit (deg): the attitude loop's overshoot of a commanded tilt. The
 #: largest roll or pitch over every example of this module is under 3 degrees (the runs are deterministic: the
 #: same on every machine), far inside the limits; 10 degrees above them is a vehicle tumbling, not overshooting.
@@ -302,13 +302,16 @@ def _message_strategies(param_names: list[str]):
         st.tuples(st.builds(M.MAVLink_set_position_target_local_ned_message, st.just(0), st.just(1), st.just(1),
                             st.just(1), st.just(0b110111111000), st.floats(-10, 10), st.floats(-10, 10),
                             st.floats(-15, -5), *[st.just(0.0)] * 8),
-                  st.just(M.MAVLink_set_mode_message(1, 1, custom[FlightMode.OFFBOARD]))),
+                  st.builds(M.MAVLink_set_mode_message, st.just(1), st.just(1),
+                            st.just(custom[FlightMode.OFFBOARD]))),
         st.tuples(st.builds(M.MAVLink_manual_control_message, st.just(1), st.just(0), st.just(0), st.just(500),
                             st.just(0), st.just(0)),
                   st.sampled_from([FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED]).map(
                       lambda m: M.MAVLink_set_mode_message(1, 1, custom[m]))),
-        st.just((M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_ORBIT, 0, 8, 1, NAN, NAN, NAN, NAN, NAN),)),
-        st.just((M.MAVLink_set_mode_message(1, 1, custom[FlightMode.FOLLOW_TARGET]),)),
+        st.tuples(st.builds(M.MAVLink_command_long_message, st.just(1), st.just(1), st.just(M.MAV_CMD_DO_ORBIT),
+                            st.just(0), st.just(8.0), st.just(1.0), *[st.just(NAN)] * 5)),
+        st.tuples(st.builds(M.MAVLink_set_mode_message, st.just(1), st.just(1),
+                            st.just(custom[FlightMode.FOLLOW_TARGET]))),
     ).map(list)
     singles = flying * 3 + [
         st.builds(M.MAVLink_request_data_stream_message, st.just(1), st.just(1), U8, U16, U8),
@@ -522,6 +525,8 @@ def test_envelope_nan_and_frame_rules_case_by_case(template):
     assert not b.ap.position_target(b.now, M.MAV_FRAME_LOCAL_NED, 0b110111111000, (0, 0, -ALT_CEILING_M - 1),
                                     (0, 0, 0), nan, nan)                             # offboard: dropped
     assert b.ap.position_target(b.now, M.MAV_FRAME_LOCAL_NED, 0b110111111000, (0, 0, -20), (0, 0, 0), nan, nan)
+    assert not b.ap.position_target(b.now, M.MAV_FRAME_LOCAL_NED, 0b110111111000, (0, 0, 486), (0, 0, 0), nan,
+                                    nan)                                             # below the ground: dropped
     r, out = b.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 3e9)
     assert r == M.MAV_RESULT_DENIED and "INT32_MAX" in text(out)
     r, out = b.command(M.MAV_CMD_REQUEST_MESSAGE, 12345)                 # a message the vehicle does not make

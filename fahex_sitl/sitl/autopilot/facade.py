@@ -27,7 +27,7 @@ from ...model.rotation import quat_to_euler
 from .. import attitude_offboard as AO
 from ..geo import LocalFrame
 from . import failsafe as FS, guided
-from .envelope import above_ceiling, altitude_refusal
+from .envelope import altitude_refusal, outside
 from .commander import Commander
 from .events import OK, EventLog, Verdict, VehicleState, denied, rejected
 from .flight_tasks import make_tasks
@@ -224,12 +224,12 @@ class Autopilot:
                         yaw_rate: float) -> bool:
         """SET_POSITION_TARGET_LOCAL_NED (pos in m) or, already converted to local NED, _GLOBAL_INT, as the MAVLink
         side passes it: decoded by :func:`fahex_sitl.sitl.offboard_messages.decode_position_target`. Returns False
-        if the setpoint is dropped (frame not supported, a used field not finite, a position above the ceiling of
-        :mod:`.envelope`)."""
+        if the setpoint is dropped (frame not supported, a used field not finite, a position below the ground or
+        above the ceiling: :mod:`.envelope`)."""
         from ..offboard_messages import decode_position_target
         sp = decode_position_target(frame, type_mask, pos, vel, yaw, yaw_rate, here=self.state.pos_ned,
                                     heading=self.state.yaw)
-        if sp is None or (sp.pos_z is not None and above_ceiling(sp.pos_z)):
+        if sp is None or (sp.pos_z is not None and outside(sp.pos_z)):
             return False
         self.offboard.position(wall, sp)
         return True

@@ -23,7 +23,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from ...mavlink.px4_modes import FlightMode
-from .envelope import ALT_CEILING_M
+from .envelope import ALT_CEILING_M, clamp_z
 from .task import FlightTask
 
 __all__ = ["FollowTask", "TARGET_TIMEOUT_S", "COURSE_MIN_SPEED"]
@@ -84,13 +84,14 @@ class FollowTask(FlightTask):
         return True
 
     def follow_point(self) -> np.ndarray:
-        """NED point the vehicle flies to (from the filtered target and the FLW_TGT_* parameters)."""
+        """NED point the vehicle flies to (from the filtered target and the FLW_TGT_* parameters), its height inside
+        the envelope of :mod:`.envelope`."""
         p = self.ap.params
         ang = self.course + math.radians(float(p["FLW_TGT_FA"]))
         dst = max(float(p["FLW_TGT_DST"]), 0.0)
         ht = float(p["FLW_TGT_HT"])
         z = (self.pos[2] - ht) if int(p["FLW_TGT_ALT_M"]) == 2 else (self.ap.home_ned[2] - ht)
-        return np.array([self.pos[0] + dst * math.cos(ang), self.pos[1] + dst * math.sin(ang), z])
+        return np.array([self.pos[0] + dst * math.cos(ang), self.pos[1] + dst * math.sin(ang), clamp_z(z)])
 
     def can_enter(self) -> str | None:
         return None if self.ap.airborne else "Follow target: not flying"
