@@ -28,6 +28,7 @@ from ...mission.store import MissionStore
 from ...sim.layout import ST_ON_GROUND
 from . import failsafe as FS, guided
 from .commander import Commander
+from .envelope import altitude_refusal, outside
 from .events import OK, AutopilotStatus, EventLog, Verdict, VehicleState, denied, rejected
 from .flight_tasks import make_tasks
 from .geo import LocalFrame
@@ -158,9 +159,12 @@ class Autopilot:
 
     def takeoff(self, alt_rel_m: float, yaw: float | None = None) -> Verdict:
         """NAV_TAKEOFF: switch to Takeoff with a target ``alt_rel_m`` above home; accepted while disarmed (the climb
-        starts when armed), refused below 0.5 m."""
+        starts when armed), refused below 0.5 m and outside the altitude envelope (:mod:`.envelope`)."""
         if not (math.isfinite(alt_rel_m) and alt_rel_m >= 0.5):
             return denied(f"Takeoff: altitude {alt_rel_m:.1f} m too low")
+        refusal = altitude_refusal("Takeoff", self.home.alt_m + alt_rel_m, self.frame.origin.alt_m)
+        if refusal is not None:
+            return denied(refusal)
         if self.mode in (FlightMode.RTL, FlightMode.LAND) and self.airborne:
             return rejected(f"Takeoff denied in {self.mode.value}")
         self.nav_takeoff.set_target(alt_rel_m)
@@ -220,10 +224,14 @@ class Autopilot:
         return self.home_ref.set_here(self.state.pos_ned)
 
     # ---- offboard ------------------------------------------------------------------------------------------------
-    def offboard_setpoint(self, wall: float, sp: PositionSetpoint) -> None:
+    def offboard_setpoint(self, wall: float, sp: PositionSetpoint) -> bool:
         """A typed offboard position/velocity setpoint (:mod:`.offboard`; decoded from SET_POSITION_TARGET_* by
-        :mod:`fahex_sitl.sitl.vehicle.offboard_messages`)."""
+        :mod:`fahex_sitl.sitl.vehicle.offboard_messages`). Returns False, and the setpoint is dropped, for a position
+        below the ground or above the ceiling (:mod:`.envelope`)."""
+        if sp.pos_z is not None and outside(sp.pos_z):
+            return False
         self.offboard.position(wall, sp)
+        return True
 
     def offboard_attitude(self, wall: float, tgt: AttitudeTarget) -> None:
         """A typed attitude target (:mod:`fahex_sitl.sitl.vehicle.offboard_messages` reads SET_ATTITUDE_TARGET)."""

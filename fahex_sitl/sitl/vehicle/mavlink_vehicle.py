@@ -52,11 +52,11 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Container
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ...mavlink.command_server import MALFORMED, Command, CommandServer, Out, refusal_text
+from ...mavlink.command_server import MALFORMED, Command, CommandServer, Out
 from ...mavlink.messages import MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED, Announcements
 from ...mavlink.mission_server import MissionServer
 from ...mavlink.param_server import ParamServer, ParamStore
@@ -74,7 +74,7 @@ from .file_services import MESSAGES as FILE_MESSAGES, FileServices, ftp_unavaila
 from .producers import CAPABILITIES, FLIGHT_SW_VERSION, Producers
 from .telemetry import DEFAULT_RATES_HZ, VehicleSnapshot
 from .telemetry_streams import ON_REQUEST_RATES_HZ
-from .winch import STATUS_RATE_HZ as WINCH_STATUS_HZ, WINCH_COMPID, Winch
+from .winch import COMMANDS as WINCH_COMMANDS, STATUS_RATE_HZ as WINCH_STATUS_HZ, WINCH_COMPID, Winch
 
 __all__ = ["Out", "MavlinkVehicle", "CAPABILITIES", "FLIGHT_SW_VERSION"]
 
@@ -160,6 +160,11 @@ class MavlinkVehicle:
         self.links.append(link)
         self._schedules.append(link.schedule)
         return len(self.links) - 1
+
+    @property
+    def commands(self) -> frozenset[int]:
+        """The ``MAV_CMD`` numbers the vehicle executes (any other command is UNSUPPORTED)."""
+        return frozenset(COMMANDS)
 
     @property
     def file_services(self) -> FileServices | None:
@@ -360,32 +365,28 @@ class MavlinkVehicle:
 
     def _on_command(self, msg: Any, now: float, link: int) -> list[Out]:
         if self.winch is not None and msg.target_component == WINCH_COMPID and msg.target_system in (0, self.sysid):
-            return self._execute(self.winch.command_server, self.winch.execute, msg, now, link)
+            return self._execute(self.winch.command_server, WINCH_COMMANDS, self.winch.execute, msg, now, link)
         if not self.context.for_us(msg):
             return []
-        return self._execute(self.command_server, self._command, msg, now, link)
+        return self._execute(self.command_server, COMMANDS, self._command, msg, now, link)
 
-    def _command(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list[Out]] | None:
-        handler = COMMANDS.get(cmd.command)
-        return None if handler is None else handler(self.context, cmd, now, link)
+    def _command(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list[Out]]:
+        return COMMANDS[cmd.command](self.context, cmd, now, link)
 
     @staticmethod
-    def _execute(server: CommandServer, run: Callable[[Command, float, int], tuple[Verdict, list[Out]] | None],
-                 msg: Any, now: float, link: int) -> list[Out]:
-        """One command through ``server`` (normalised, de-duplicated, acknowledged), executed by ``run`` (None: no
-        such command, UNSUPPORTED); malformed parameters are DENIED, never a crash."""
-        cmd, replay = server.receive(msg, now, link)
-        if replay is not None:
-            return replay
+    def _execute(server: CommandServer, known: Container[int],
+                 run: Callable[[Command, float, int], tuple[Verdict, list[Out]]], msg: Any, now: float,
+                 link: int) -> list[Out]:
+        """One command through ``server`` (normalised, de-duplicated, checked, acknowledged; UNSUPPORTED unless in
+        ``known``), executed by ``run``; malformed parameters are DENIED, never a crash."""
+        cmd, answered = server.receive(msg, now, link, known)
+        if answered is not None:
+            return answered
         try:
-            done = run(cmd, now, link)
-            if done is None:
-                return server.unsupported(cmd, link)
-            verdict, extra = done
-            result, text = int(verdict.result), verdict.text
+            verdict, extra = run(cmd, now, link)
         except MALFORMED as err:
-            result, text, extra = C.MAV_RESULT_DENIED, refusal_text(cmd, err), []
-        return server.answer(cmd, result, text, now, link) + list(extra)
+            return server.failed(cmd, err, now, link)
+        return server.answer(cmd, int(verdict.result), verdict.text, now, link) + list(extra)
 
     def _on_param(self, msg: Any, now: float, link: int) -> list[Out]:
         return [Out(link, m) for m in self.links[link].params.handle(msg, now)]

@@ -134,10 +134,8 @@ def _on_position_target(ctx: Ctx, msg: Any, now: float, link: int) -> list[Out]:
     st = ctx.autopilot.state
     sp = decode_position_target(frame, msg.type_mask, pos, (msg.vx, msg.vy, msg.vz), msg.yaw, msg.yaw_rate,
                                 here=st.pos_ned, heading=st.yaw)
-    if sp is None:
+    if sp is None or not ctx.autopilot.offboard_setpoint(now, sp):   # not decoded, or outside the envelope
         ctx.counters["setpoint_bad"] += 1
-    else:
-        ctx.autopilot.offboard_setpoint(now, sp)
     return []
 
 

@@ -40,7 +40,7 @@ from ...model import layout as L
 from ...model.dynamics import winch as cable_length
 from ..autopilot.events import Verdict
 
-__all__ = ["WINCH_COMPID", "Winch", "RATE_MAX_M_S", "STATUS_RATE_HZ", "FLAG"]
+__all__ = ["WINCH_COMPID", "Winch", "COMMANDS", "RATE_MAX_M_S", "STATUS_RATE_HZ", "FLAG"]
 
 C = mavlink
 WINCH_COMPID = C.MAV_COMP_ID_WINCH          # 169
@@ -51,6 +51,8 @@ TOUCHDOWN_S = 1.0           # DELIVER: time on the ground before reeling up
 LOCKING_S = 0.5             # the locking sequence
 LOAD_PAYLOAD_M = 0.5        # LOAD_PAYLOAD: line paid out beyond the shortest length to present the hook
 STATUS_RATE_HZ = 2.0        # default WINCH_STATUS rate
+#: The commands the winch answers (any other addressed to compid 169 is UNSUPPORTED).
+COMMANDS = frozenset({C.MAV_CMD_DO_WINCH, C.MAV_CMD_REQUEST_MESSAGE})
 _AT = 0.005                 # m: "at" a length
 #: MAV_WINCH_STATUS_FLAG bits (the MAVLink common set; pymavlink 2.4 names only the first four)
 FLAG = {"healthy": 1, "fully_retracted": 2, "moving": 4, "clutch_engaged": 8, "locked": 16, "dropping": 32,
@@ -253,12 +255,10 @@ class Winch:
             return [self.heartbeat()]
         return []
 
-    def execute(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list] | None:
-        """A command addressed to compid 169 (normalised, de-duplicated by :attr:`command_server`): DO_WINCH, or
-        REQUEST_MESSAGE of WINCH_STATUS / HEARTBEAT → (verdict, what follows the ACK); None for any other command
-        (UNSUPPORTED)."""
-        if cmd.command not in (C.MAV_CMD_DO_WINCH, C.MAV_CMD_REQUEST_MESSAGE):
-            return None
+    def execute(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list]:
+        """A command of :data:`COMMANDS` addressed to compid 169 (normalised, de-duplicated and checked by
+        :attr:`command_server`): DO_WINCH, or REQUEST_MESSAGE of WINCH_STATUS / HEARTBEAT → (verdict, what follows
+        the ACK)."""
         if cmd.command == C.MAV_CMD_DO_WINCH:
             result, text = self.command(cmd.p)
             return Verdict(result, text), []
