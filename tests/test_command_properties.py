@@ -1,7 +1,7 @@
 """Property-based (hypothesis): every command and every message handler of the vehicle, with generated parameters,
 against a flying in-process vehicle (docs/mavlink.md, "Commands").
 
-The vehicle is the daemon's stack (:func:`~fahex_sitl.sitl.stack.build_stack`: closed loop, autopilot, MAVLink side)
+The vehicle is the daemon's stack (:func:`~fahex_sitl.sitl.process.stack.build_stack`: closed loop, autopilot, MAVLink side)
 on a fake wall clock (``test_sitl_protocol.Bench``), hovering at 10 m in Hold with a mission and file services
 (logs, MAVFTP) attached. Each hypothesis example flies a deep copy of that one vehicle and sends it 20-30 inputs,
 real MAVLink 2 frames packed and parsed, with 20 ms of simulated flight after each: every example starts from the
@@ -53,7 +53,8 @@ from fahex_sitl.mavlink.command_server import GLOBAL_FRAMES, REQUEST_COMMANDS
 from fahex_sitl.mission.files import load_mission
 from fahex_sitl.sitl.autopilot import FlightMode
 from fahex_sitl.sitl.autopilot.envelope import ALT_CEILING_M
-from fahex_sitl.sitl.file_services import FileServices, params_file
+from fahex_sitl.sitl.vehicle.file_services import FileServices, params_file
+from fahex_sitl.sitl.vehicle.offboard_messages import decode_position_target
 from sitl_helpers import MISSIONS
 from test_sitl_protocol import GCS, Bench
 
@@ -361,7 +362,7 @@ def _check_ack(b: Bench, msg, outs: list, duplicates_before: int, admitted: bool
     stats["accepted" if ack.result == M.MAV_RESULT_ACCEPTED else "refused"] += 1
     if ack.result == M.MAV_RESULT_ACCEPTED or b.mv.counters["commands_duplicate"] > duplicates_before:
         return
-    known = msg.command in b.mv.command_server.handlers
+    known = msg.command in b.mv.commands
     probe = ack.result == M.MAV_RESULT_UNSUPPORTED and (not known or msg.command in REQUEST_COMMANDS)
     texts = [o for ln, o in outs if o.get_type() == "STATUSTEXT"]
     assert probe or texts, ("a refusal without a reason", msg, ack)
@@ -417,7 +418,7 @@ def _run(template: Bench, inputs: list, stats: Counter, on_ground: bool = False)
 
 
 def _commands(template: Bench) -> list[int]:
-    return sorted(template.mv.command_server.handlers)
+    return sorted(template.mv.commands)
 
 
 def _summary(stats: Counter, cpu_s: float) -> str:
@@ -481,6 +482,15 @@ def test_failure_injection_with_generated_parameters():
     assert _check_property(b, inputs, 60, on_ground=True)["commands"] >= 300
 
 
+def _position_target(b, pos) -> bool:
+    """A SET_POSITION_TARGET_LOCAL_NED position (mask: position only), decoded as the MAVLink side decodes it and
+    handed to the autopilot; False when it is dropped."""
+    nan, state = math.nan, b.ap.state
+    sp = decode_position_target(M.MAV_FRAME_LOCAL_NED, 0b110111111000, pos, (0, 0, 0), nan, nan,
+                                here=state.pos_ned, heading=state.yaw)
+    return sp is not None and b.ap.offboard_setpoint(b.now, sp)
+
+
 # ---- the rules behind the properties, one by one ---------------------------------------------------------------
 def test_envelope_nan_and_frame_rules_case_by_case(template):
     """The documented rules, each once (docs/mavlink.md, "Commands"): NaN keeps the current value; the envelope
@@ -522,11 +532,9 @@ def test_envelope_nan_and_frame_rules_case_by_case(template):
     assert r == M.MAV_RESULT_ACCEPTED
     assert b.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0] == M.MAV_RESULT_ACCEPTED    # home + 30 m: above the ceiling
     assert b.ap.tasks[FlightMode.RTL].z == pytest.approx(-ALT_CEILING_M)
-    assert not b.ap.position_target(b.now, M.MAV_FRAME_LOCAL_NED, 0b110111111000, (0, 0, -ALT_CEILING_M - 1),
-                                    (0, 0, 0), nan, nan)                             # offboard: dropped
-    assert b.ap.position_target(b.now, M.MAV_FRAME_LOCAL_NED, 0b110111111000, (0, 0, -20), (0, 0, 0), nan, nan)
-    assert not b.ap.position_target(b.now, M.MAV_FRAME_LOCAL_NED, 0b110111111000, (0, 0, 486), (0, 0, 0), nan,
-                                    nan)                                             # below the ground: dropped
+    assert not _position_target(b, (0, 0, -ALT_CEILING_M - 1))                       # offboard: dropped
+    assert _position_target(b, (0, 0, -20))
+    assert not _position_target(b, (0, 0, 486))                                      # below the ground: dropped
     r, out = b.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 3e9)
     assert r == M.MAV_RESULT_DENIED and "INT32_MAX" in text(out)
     r, out = b.command(M.MAV_CMD_REQUEST_MESSAGE, 12345)                 # a message the vehicle does not make

@@ -16,8 +16,8 @@ from fahex_sitl.logging.ulog import ULogWriter
 from fahex_sitl.mavlink.log_server import LOG_DATA_LEN, LogServer, list_logs
 from fahex_sitl.model.vehicle import default_vehicle
 from fahex_sitl.sim import ClosedLoop
-from fahex_sitl.sitl.geo import DEFAULT_HOME, LocalFrame
-from fahex_sitl.sitl.params import build_param_store
+from fahex_sitl.sitl.autopilot.geo import DEFAULT_HOME, LocalFrame
+from fahex_sitl.sitl.vehicle.params import build_param_store
 from fahex_sitl.sitl.autopilot import Autopilot
 from sitl_helpers import test_controllers
 
@@ -273,15 +273,15 @@ def test_the_vehicle_serves_logs_and_ftp_on_the_link_asked(flown):
     from fahex_sitl.mavlink.ftp_server import OP
     from fahex_sitl.mission.files import parse_plan
     from fahex_sitl.mission.items import Mission, MissionItem
-    from fahex_sitl.sitl.clock import BootClock
-    from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
-    from fahex_sitl.sitl.stack import file_services
+    from fahex_sitl.sitl.vehicle.clock import BootClock
+    from fahex_sitl.sitl.vehicle.mavlink_vehicle import MavlinkVehicle
+    from fahex_sitl.sitl.process.stack import file_services
 
     v, first, *_ = flown
     wall = [100.0]
     clock = BootClock(source=lambda: wall[0])
     mav = MavlinkVehicle(v.ap, v.params, clock, sysid=1, n_links=2)
-    logger, mav.file_services = file_services(v.ap, mav, v.params, first.parent.parent, sysid=1)
+    logger, mav.file_services = file_services(v.ap, v.params, first.parent.parent, sysid=1)
     item = MissionItem(0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 2.0, 0.0,
                        math.nan, DEFAULT_HOME.lat_e7 + 1000, DEFAULT_HOME.lon_e7, 12.0)
     assert mav.preload(Mission.from_items([item]))[0]
@@ -362,21 +362,21 @@ def test_a_log_that_cannot_be_written_stops_logging_not_the_vehicle(tmp_path):
 def test_the_log_is_complete_before_the_disarm_is_sent(tmp_path):
     """The daemon hands the logger what it is about to send: the disarm's messages go into the log and the log is
     closed (its size final) before any client hears of the disarm and asks for the list."""
-    from fahex_sitl.sitl.clock import BootClock
-    from fahex_sitl.sitl.mavlink_vehicle import MavlinkVehicle
+    from fahex_sitl.sitl.vehicle.clock import BootClock
+    from fahex_sitl.sitl.vehicle.mavlink_vehicle import MavlinkVehicle
 
     v = _Vehicle(tmp_path)
     mav = MavlinkVehicle(v.ap, v.params, BootClock(source=lambda: v.wall), sysid=1)
     v.fly(0.1)
-    outs = mav.handle(_msg(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
-                                                          0)), v.wall, 0)
-    v.log.outputs(outs, v.loop.t)
+    mav.handle(_msg(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)),
+               v.wall, 0)
+    v.log.before_send(mav.take_announcements(), v.loop.t)
     v.fly(0.3)
     assert v.log.active
     outs = mav.handle(_msg(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0,
                                                           0)), v.wall, 0)
     assert any(m.get_type() == "HEARTBEAT" for _ln, m in outs)     # the disarm's broadcast, about to go out
-    v.log.outputs(outs, v.loop.t)
+    v.log.before_send(mav.take_announcements(), v.loop.t)
     assert not v.log.active
     [path] = v.log.finished
     size = path.stat().st_size

@@ -1,9 +1,9 @@
 """One vehicle's whole stack, without sockets or pacing: :func:`build_stack`.
 
-The closed loop (:class:`~.engine.ClosedLoop`, physics 1 kHz and cascade 500 Hz, rates and limits from the vehicle),
-the parameter store, the :class:`~.autopilot.Autopilot`, the payload's winch, the
-:class:`~.mavlink_vehicle.MavlinkVehicle` with its mission server, and (with a log directory) the PX4 ULog flight
-logger and the file services (log download, MAVFTP). ``fahex-sitl run`` (:mod:`.daemon`) serves this stack on its
+The closed loop (:class:`~fahex_sitl.sim.closed_loop.ClosedLoop`, physics 1 kHz and cascade 500 Hz, rates and limits
+from the vehicle), the parameter store, the mission store, the :class:`~fahex_sitl.sitl.autopilot.Autopilot`, the
+payload's winch, the :class:`~fahex_sitl.sitl.vehicle.mavlink_vehicle.MavlinkVehicle` with its mission server, and
+(with a log directory) the PX4 ULog flight logger and the file services (log download, MAVFTP). ``fahex-sitl run`` (:mod:`.daemon`) serves this stack on its
 UDP links at the pace of its clock; the in-process tests drive the very same objects on a fake clock.
 
 Every mistake in the input (an unknown or refused ``--param``, a bad mission file) raises
@@ -20,19 +20,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterable
 
-from ..config import ConfigError
-from .clock import BootClock
-from .geo import DEFAULT_HOME, GeoPoint, LocalFrame
+from ...config import ConfigError
+from ..autopilot.geo import DEFAULT_HOME, GeoPoint, LocalFrame
+from ..vehicle.clock import BootClock
 
 if TYPE_CHECKING:   # for the annotations only: importing these compiles flight code
-    from ..logging.flight_log import FlightLogger
-    from ..mavlink.param_server import ParamStore
-    from ..model.vehicle import VehicleConfig
-    from ..sim.closed_loop import ClosedLoop
-    from ..sim.options import EngineOptions
-    from .mavlink_vehicle import MavlinkVehicle
-    from .autopilot import Autopilot
-    from .winch import Winch
+    from ...logging.flight_log import FlightLogger
+    from ...mavlink.param_server import ParamStore
+    from ...model.vehicle import VehicleConfig
+    from ...sim.closed_loop import ClosedLoop
+    from ...sim.options import EngineOptions
+    from ..autopilot import Autopilot
+    from ..vehicle.mavlink_vehicle import MavlinkVehicle
+    from ..vehicle.winch import Winch
 
 # numpy, numba and the engine are imported inside build_stack: this module is imported when the ``run``
 # sub-command is registered, and some kernels compile when their module is imported (see compile_outlook).
@@ -112,13 +112,14 @@ def build_stack(*, vehicle=None, controllers: Path | None = None, home: GeoPoint
     cold, estimate = compile_outlook() if warm_up else (False, 0.0)   # before the engine is imported
     import numpy as np
 
-    from ..control.artifact import load_cascade
-    from ..model.params import initial_state
-    from ..model.vehicle import VehicleConfig, load_vehicle
-    from ..sim.closed_loop import ClosedLoop
-    from ..sim.options import EngineOptions
-    from .mavlink_vehicle import MavlinkVehicle
-    from .autopilot import Autopilot
+    from ...control.artifact import load_cascade
+    from ...model.params import initial_state
+    from ...mission.store import MissionStore
+    from ...model.vehicle import VehicleConfig, load_vehicle
+    from ...sim.closed_loop import ClosedLoop
+    from ...sim.options import EngineOptions
+    from ..autopilot import Autopilot
+    from ..vehicle.mavlink_vehicle import MavlinkVehicle
 
     vehicle = vehicle if isinstance(vehicle, VehicleConfig) else load_vehicle(vehicle)
     lim = vehicle.limits
@@ -136,17 +137,17 @@ def build_stack(*, vehicle=None, controllers: Path | None = None, home: GeoPoint
                  log)
     loop = ClosedLoop(vehicle, cascade, opts, np.random.default_rng(seed), state=state, payload=payload)
     frame = LocalFrame(GeoPoint(home.lat_deg, home.lon_deg, home.alt_m))
-    autopilot = Autopilot(loop, store, frame)
+    autopilot = Autopilot(loop, store, frame, missions=MissionStore())   # the mission server writes the plans in
     clock = clock or BootClock()
     winch = None
     if payload:                 # the Sect. 5.1 payload and its winch (compid 169)
-        from .winch import Winch
+        from ..vehicle.winch import Winch
 
         winch = Winch(loop, clock)
     mav = MavlinkVehicle(autopilot, store, clock, sysid=sysid, n_links=n_links, winch=winch)
     flight_log = None
     if log_dir is not None:
-        flight_log, mav.file_services = file_services(autopilot, mav, store, log_dir, sysid, announce)
+        flight_log, mav.file_services = file_services(autopilot, store, log_dir, sysid, announce)
     if plan is not None:
         ok, reason = mav.preload(plan)
         if not ok:
@@ -156,7 +157,7 @@ def build_stack(*, vehicle=None, controllers: Path | None = None, home: GeoPoint
 
 def _param_store(vehicle, opts, sysid: int, speedup: float, source: str, overrides: Iterable[tuple[str, float]]):
     """Every parameter declared (defaults from the vehicle and the engine options), then ``overrides`` set."""
-    from .params import build_param_store
+    from ..vehicle.params import build_param_store
 
     store = build_param_store(vehicle, sysid=sysid, speedup=speedup, control_hz=opts.control_hz,
                               physics_hz=opts.physics_hz, controller_source=source, max_accel=opts.max_accel,
@@ -173,7 +174,7 @@ def _param_store(vehicle, opts, sysid: int, speedup: float, source: str, overrid
 
 def _read_mission(path: Path):
     """The mission in ``path``; a ConfigError that names the file (and the line) on a mistake."""
-    from ..mission.files import MissionFileError, load_mission
+    from ...mission.files import MissionFileError, load_mission
 
     try:
         return load_mission(path)
@@ -186,7 +187,7 @@ def _read_mission(path: Path):
 def _warm_up(make_loop: Callable[[], Any], cold: bool, estimate: float, log: Callable[[str], None] | None) -> None:
     """One tick of a throwaway closed loop: compiles the flight code on a cold numba cache (and says so in ``log``),
     loads it from the cache otherwise; the time a compile took is remembered for the next estimate."""
-    from ..progress import phase
+    from ...progress import phase
 
     if cold and log is not None:
         log(f"compiling the flight code, once: ~{estimate:.0f} s (numba; later starts load it from the cache)")
@@ -199,18 +200,18 @@ def _warm_up(make_loop: Callable[[], Any], cold: bool, estimate: float, log: Cal
             log(f"compiled in {time.perf_counter() - t0:.0f} s")
 
 
-def file_services(autopilot, mav, params, log_dir: Path, sysid: int, announce: Callable[[str], None] | None = None):
+def file_services(autopilot, params, log_dir: Path, sysid: int, announce: Callable[[str], None] | None = None):
     """(the flight logger, the file services: log download and MAVFTP with the parameter file and the mission)."""
-    from ..logging.flight_log import FlightLogger
-    from ..mission.files import PlannedHome, format_plan
-    from .file_services import FileServices, params_file
-    from .mavlink_vehicle import FLIGHT_SW_VERSION
+    from ...logging.flight_log import FlightLogger
+    from ...mission.files import PlannedHome, format_plan
+    from ..vehicle.file_services import FileServices, params_file
+    from ..vehicle.producers import FLIGHT_SW_VERSION
 
     logger = FlightLogger(autopilot, params, log_dir, sw_version=FLIGHT_SW_VERSION, sysid=sysid, announce=announce)
 
     def plan() -> bytes:
         h = autopilot.home
-        return format_plan(mav.mission_server.mission, PlannedHome(h.lat_deg, h.lon_deg, h.alt_m)).encode()
+        return format_plan(autopilot.missions.mission, PlannedHome(h.lat_deg, h.lon_deg, h.alt_m)).encode()
 
     files = {"parameters.params": lambda: params_file(params, sysid), "mission.plan": plan}
     return logger, FileServices(log_dir, sysid, files=files,

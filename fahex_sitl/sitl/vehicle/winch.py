@@ -34,12 +34,13 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..mavlink.command_server import Command, CommandServer, Out
-from ..model import layout as L
-from ..model.dynamics import winch as cable_length
-from .autopilot.events import Verdict
+from ...mavlink.command_server import Command, CommandServer, Out
+from ...mavlink.messages import Announcements
+from ...model import layout as L
+from ...model.dynamics import winch as cable_length
+from ..autopilot.events import Verdict
 
-__all__ = ["WINCH_COMPID", "Winch", "RATE_MAX_M_S", "STATUS_RATE_HZ", "FLAG"]
+__all__ = ["WINCH_COMPID", "Winch", "COMMANDS", "RATE_MAX_M_S", "STATUS_RATE_HZ", "FLAG"]
 
 C = mavlink
 WINCH_COMPID = C.MAV_COMP_ID_WINCH          # 169
@@ -50,6 +51,8 @@ TOUCHDOWN_S = 1.0           # DELIVER: time on the ground before reeling up
 LOCKING_S = 0.5             # the locking sequence
 LOAD_PAYLOAD_M = 0.5        # LOAD_PAYLOAD: line paid out beyond the shortest length to present the hook
 STATUS_RATE_HZ = 2.0        # default WINCH_STATUS rate
+#: The commands the winch answers (any other addressed to compid 169 is UNSUPPORTED).
+COMMANDS = frozenset({C.MAV_CMD_DO_WINCH, C.MAV_CMD_REQUEST_MESSAGE})
 _AT = 0.005                 # m: "at" a length
 #: MAV_WINCH_STATUS_FLAG bits (the MAVLink common set; pymavlink 2.4 names only the first four)
 FLAG = {"healthy": 1, "fully_retracted": 2, "moving": 4, "clutch_engaged": 8, "locked": 16, "dropping": 32,
@@ -77,8 +80,8 @@ class Winch:
         self._phase_t = 0.0          # sim time the phase began
         self._next_hb = -math.inf
         self.counters = {"commands": 0, "refused": 0}
-        self.command_server = CommandServer({C.MAV_CMD_DO_WINCH: self._on_do_winch,
-                                             C.MAV_CMD_REQUEST_MESSAGE: self._on_request_message}, stamp=self._mine)
+        self.announce = Announcements()     # the texts it sent (its verdicts), for the vehicle's console
+        self.command_server = CommandServer(stamp=self._mine, announce=self.announce)
 
     # ---- the cable -----------------------------------------------------------------------------------------------
     def length(self) -> tuple[float, float]:
@@ -252,17 +255,14 @@ class Winch:
             return [self.heartbeat()]
         return []
 
-    def handle_command(self, msg: Any, now: float, link: int) -> list[Out]:
-        """A COMMAND_LONG / COMMAND_INT addressed to compid 169 → its ACK (to the sender, on ``link``) and what
-        follows it."""
-        return self.command_server.handle(msg, now, link)
-
-    def _on_do_winch(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list]:
-        result, text = self.command(cmd.p)
-        return Verdict(result, text), []
-
-    def _on_request_message(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list]:
-        if cmd.p[0] == C.MAVLINK_MSG_ID_WINCH_STATUS:
+    def execute(self, cmd: Command, now: float, link: int) -> tuple[Verdict, list]:
+        """A command of :data:`COMMANDS` addressed to compid 169 (normalised, de-duplicated and checked by
+        :attr:`command_server`): DO_WINCH, or REQUEST_MESSAGE of WINCH_STATUS / HEARTBEAT → (verdict, what follows
+        the ACK)."""
+        if cmd.command == C.MAV_CMD_DO_WINCH:
+            result, text = self.command(cmd.p)
+            return Verdict(result, text), []
+        if cmd.p[0] == C.MAVLINK_MSG_ID_WINCH_STATUS:         # REQUEST_MESSAGE
             return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, self.status(now))]
         if cmd.p[0] == C.MAVLINK_MSG_ID_HEARTBEAT:
             return Verdict(C.MAV_RESULT_ACCEPTED), [Out(link, self.heartbeat())]

@@ -21,8 +21,8 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Any, Iterable
 
-from ..config import ConfigError
-from ..mavlink.signing import SigningState
+from ...config import ConfigError
+from ...mavlink.signing import SigningState
 
 # pymavlink is imported when the first link is opened, so that registering the ``run`` sub-command costs the other
 # commands nothing.
@@ -103,7 +103,7 @@ class UdpLink:
         """MAVLink 2 signing (devguide message_signing.md): sign everything sent, accept only correctly signed
         packets with increasing timestamps, verified against the shared state (a new stream at most one minute
         old). On a trusted link an unsigned SETUP_SIGNING is let through as well."""
-        from ..mavlink.signing import SignatureVerifier, signing_timestamp as at
+        from ...mavlink.signing import SignatureVerifier, signing_timestamp as at
 
         ts = at(self.unix_time()) if timestamp is None else int(timestamp)
         sg = self.signing
@@ -181,7 +181,7 @@ class UdpLink:
         """An unknown-id frame if its signature verifies, else BAD_DATA (pymavlink's counters moved as for a known
         id)."""
         from pymavlink.dialects.v20 import common as mavlink
-        from ..mavlink.signing import verify_frame
+        from ...mavlink.signing import verify_frame
 
         sg = self.rx.signing
         frame = bytes(msg.get_msgbuf())
@@ -206,7 +206,7 @@ class UdpLink:
         comp = getattr(msg, "src_component", None)
         tx = self.tx if comp is None else self._component_packer(int(comp))
         if tx.signing.sign_outgoing:        # the timestamp follows the clock (fahex_sitl.mavlink.signing)
-            from ..mavlink.signing import stamp_outgoing
+            from ...mavlink.signing import stamp_outgoing
 
             tx.signing.timestamp = max(tx.signing.timestamp, int(self.signing.timestamp))
             stamp_outgoing(tx, self.unix_time())

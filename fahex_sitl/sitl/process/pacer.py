@@ -1,71 +1,19 @@
-"""Time for the SITL daemon: one boot clock for every MAVLink timestamp and a sleep-debt pacer for the physics.
+"""The daemon's pace: how much simulated time one compiled call advances, and when the next one is due.
 
-Two clocks, kept apart on purpose (docs/vehicle.md §5, docs/mavlink.md):
-
-- **Wall clock** (:class:`BootClock`): every MAVLink timestamp (``time_boot_ms``, ``time_usec``, TIMESYNC) and every
-  protocol timer (telemetry intervals, mission and parameter retries, command de-duplication, link loss) runs on it,
-  because ground-control clients time out on their own wall clock whatever the simulation speed. It is monotonic
-  (``time.monotonic``), so ``time_boot_ms`` never jumps back (MAVProxy warns "Time has wrapped" when it does).
-- **Simulation clock**: ``ClosedLoop.t``, advanced in fixed ticks; vehicle behaviour (hold times, delays,
-  auto-disarm after landing) uses it.
-
-:class:`Pacer` ties the two: the physics may run ``speedup`` times faster than the wall clock (or as fast as possible
-with ``speedup = 0``). It is ArduPilot SITL's "sleep debt" scheme: the loop is told how long it may sleep before the
-next chunk of simulated time is due; when the loop falls behind by more than ``max_lag_s`` of wall time (a slow
-machine, a debugger, a burst of traffic) the debt is forgiven and the schedule restarts from now, so the simulation
-never sprints to catch up (the lost time is counted in :attr:`Pacer.overruns`).
+:class:`Pacer` ties the simulation clock (``ClosedLoop.t``) to the wall clock
+(:class:`~fahex_sitl.sitl.vehicle.clock.BootClock`): the physics may run ``speedup`` times faster than the wall clock
+(or as fast as possible with ``speedup = 0``). It is ArduPilot SITL's "sleep debt" scheme: the loop is told how long
+it may sleep before the next chunk of simulated time is due; when the loop falls behind by more than ``max_lag_s`` of
+wall time (a slow machine, a debugger, a burst of traffic) the debt is forgiven and the schedule restarts from now,
+so the simulation never sprints to catch up (the lost time is counted in :attr:`Pacer.overruns`).
+:func:`chunk_ticks` sizes the chunks.
 """
 
 from __future__ import annotations
 
 import math
-import time
-from dataclasses import dataclass, field
-from typing import Callable
 
-__all__ = ["BootClock", "Pacer", "chunk_ticks"]
-
-
-@dataclass
-class BootClock:
-    """Monotonic wall-clock time since the daemon started.
-
-    Parameters
-    ----------
-    source : a monotonic clock in seconds (default ``time.monotonic``; tests pass a fake).
-    unix_source : wall clock in seconds since the Unix epoch, for ``SYSTEM_TIME`` and the tlog.
-    """
-
-    source: Callable[[], float] = time.monotonic
-    unix_source: Callable[[], float] = time.time
-    t0: float = field(default=math.nan)
-
-    def __post_init__(self) -> None:
-        if math.isnan(self.t0):
-            self.t0 = self.source()
-
-    def now(self) -> float:
-        """Seconds since boot (wall clock, monotonic)."""
-        return self.source() - self.t0
-
-    def time_boot_ms(self, now: float | None = None) -> int:
-        """``time_boot_ms`` field value (uint32, wraps after 49 days)."""
-        t = self.now() if now is None else now
-        return int(t * 1e3) & 0xFFFFFFFF
-
-    def time_usec(self, now: float | None = None) -> int:
-        """``time_usec`` field value: microseconds since boot (uint64)."""
-        t = self.now() if now is None else now
-        return int(t * 1e6)
-
-    def time_ns(self, now: float | None = None) -> int:
-        """Nanoseconds since boot, for TIMESYNC (int64)."""
-        t = self.now() if now is None else now
-        return int(t * 1e9)
-
-    def unix_usec(self) -> int:
-        """Microseconds since the Unix epoch (``SYSTEM_TIME.time_unix_usec``, tlog timestamps)."""
-        return int(self.unix_source() * 1e6)
+__all__ = ["Pacer", "chunk_ticks"]
 
 
 def chunk_ticks(speedup: float, dt: float, wall_chunk_s: float = 0.002, min_sim_s: float = 0.004,
