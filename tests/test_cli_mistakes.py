@@ -69,7 +69,11 @@ WAYPOINTS = str(MISSIONS / "paper_5_2_waypoints.yaml")
     (["run", "--seed", "-2"], ["--seed"]),
     (["run", "--no-gcs", "--no-api", "--out", "nohost.invalid:5"], ["link out0", "nohost.invalid"]),
     (["run", "--signing-key-file", "/nonexistent/key"], ["/nonexistent/key"]),
-    (["run", "--home", "1,2"], ["--home"]),
+    (["run", "--home", "1,2"], ["--home", "LAT,LON,ALT", "e.g. --home 47.397742,8.545594,488"]),
+    (["run", "--home", "100,0,0"], ["--home", "latitude 100.0", "e.g. --home 47.397742,8.545594,488"]),
+    (["run", "--listen", "99999"], ["--listen", "port 99999", "0..65535", "e.g. --listen"]),
+    (["run", "--gcs-remote", "nohost"], ["--gcs-remote", "HOST:PORT", "e.g. --gcs-remote 127.0.0.1:14550"]),
+    (["run", "--no-gcs", "--no-api"], ["no link left", "--listen PORT"]),
     (["run", "--param", "FOO_BAR=3"], ["FOO_BAR", "unknown parameter"]),
     (["run", "--log-dir", str(MISSIONS / "square.waypoints")], ["--log-dir", "not a directory"]),
     (["nosuchcommand"], ["invalid choice"]),
@@ -120,6 +124,9 @@ def test_help_has_no_rst_markup(sub):
     ("fly_mission.py", ["--set", "RTL_RETURN_ALT"], ["--set", "NAME=VALUE"]),
     ("fly_mission.py", ["--timeout", "0"], ["--timeout"]),
     ("fly_mission.py", ["--connect", "udpin:nohost.invalid:5", "--wait", "1"], ["--connect"]),
+    ("fly_mission.py", ["--connect", "udpin:0.0.0.0:99999"], ["--connect udpin:0.0.0.0:99999", "0..65535",
+                                                              "e.g. --connect udpin:0.0.0.0:14550"]),
+    ("fly_mission.py", ["--connect", "udpin:0.0.0.0:port"], ["--connect", "'port'"]),
     ("openloop_compare.py", ["--duration", "0"], ["--duration"]),
     ("attainable_sets.py", ["--vehicle", "/nonexistent/v.yaml"], ["/nonexistent/v.yaml"]),
     ("design_figures.py", ["--loops", "/nonexistent/loops"], ["/nonexistent/loops"]),
@@ -127,6 +134,61 @@ def test_help_has_no_rst_markup(sub):
 ])
 def test_tool_mistake_is_one_line(script, args, words, tmp_path):
     assert_one_line(run([sys.executable, str(TOOLS / script), *args], cwd=tmp_path), *words)
+
+
+def test_cli_mistake_never_blames_the_command_line(tmp_path):
+    """Each option parsed from text names itself, not "command line". (Should one parse, the vehicle stops after
+    5 s and sends nowhere near 14550/14540.)"""
+    for args in (["--home", "100,0,0"], ["--listen", "x:y"], ["--out", "host:port"], ["--api-remote", "a:b:c"]):
+        safe = ["--duration", "5", "--gcs-remote", "127.0.0.1:9"] + ([] if args[0] == "--api-remote" else ["--no-api"])
+        line = assert_one_line(run([*CLI, "run", *args, *safe], cwd=tmp_path))
+        assert "command line" not in line and line.startswith(f"error: {args[0]}"), line
+
+
+def test_port_clash_names_the_instance_and_a_free_one(tmp_path):
+    """The GCS link's port (18570+N) taken by someone else: the line names --instance N and an instance whose
+    ports are free. The GCS link would send to a free port, never to 14550."""
+    import socket
+
+    from sitl_helpers import free_instance
+    from fahex_sitl.testing import free_udp_port
+
+    n = free_instance()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("0.0.0.0", 18570 + n))
+        r = run([*CLI, "run", "--instance", str(n), "--no-api", "--gcs-remote", f"127.0.0.1:{free_udp_port()}",
+                 "--duration", "5"], cwd=tmp_path)
+    line = assert_one_line(r, f"--instance {n}", f"port {18570 + n} is in use", "run this one with --instance",
+                           "--no-gcs")
+    suggested = int(line.split("run this one with --instance ")[1].split()[0])
+    assert suggested > n
+
+
+def test_listen_port_clash_says_pick_another(tmp_path):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("0.0.0.0", 0))
+        port = taken.getsockname()[1]
+        r = run([*CLI, "run", "--no-gcs", "--no-api", "--listen", str(port), "--duration", "5"], cwd=tmp_path)
+    assert_one_line(r, "--listen", f"port {port} is in use", "pick another")
+
+
+def test_fly_mission_port_in_use_names_the_way_out(tmp_path):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("0.0.0.0", 0))
+        port = taken.getsockname()[1]
+        r = run([sys.executable, str(TOOLS / "fly_mission.py"), "--connect", f"udpin:0.0.0.0:{port}", "--wait", "1"],
+                cwd=tmp_path)
+    assert_one_line(r, f"--connect udpin:0.0.0.0:{port}", "in use", "--gcs-remote")
+
+
+def test_campaign_scenario_not_found_says_where_it_looked(tmp_path):
+    (tmp_path / "c.yaml").write_text("name: c\nscenarios: [nope.yaml]\n")
+    assert_one_line(run([*CLI, "campaign", "c.yaml", "--no-plots"], cwd=tmp_path),
+                    "nope.yaml: file not found", f"looked in {tmp_path}/", "shipped scenarios: hover_pulse.yaml")
 
 
 def test_fly_mission_without_a_vehicle_says_what_it_waits_for(tmp_path):

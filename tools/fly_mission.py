@@ -17,6 +17,7 @@ be read as a recipe: nothing here is specific to our SITL except the PX4 flavour
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import sys
@@ -187,10 +188,31 @@ def set_param(conn, name: str, value: float, timeout: float = 3.0) -> float:
     raise TimeoutError(f"the vehicle did not confirm {name}")
 
 
+CONNECT_EXAMPLE = "e.g. --connect udpin:0.0.0.0:14550 (what fahex-sitl run sends to) or udpout:127.0.0.1:14600"
+
+
+def connect(url: str):
+    """A pymavlink connection to ``url``; a Mistake naming ``--connect`` if the string cannot be opened."""
+    kind, _, rest = url.partition(":")
+    if kind in ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin"):
+        port = rest.rpartition(":")[2]
+        if not port.isdigit() or not 0 <= int(port) <= 65535:
+            raise Mistake(f"--connect {url}: the port must be 0..65535, got {port!r}; {CONNECT_EXAMPLE}")
+    try:
+        return mavutil.mavlink_connection(url, source_system=245, source_component=190)
+    except (OSError, OverflowError, ValueError) as err:
+        if getattr(err, "errno", None) == errno.EADDRINUSE:
+            raise Mistake(f"--connect {url}: the port is in use (another ground station, e.g. QGC or MAVProxy, "
+                          f"listens there): close it, or use --connect udpin:0.0.0.0:14551 with "
+                          f"fahex-sitl run --gcs-remote 127.0.0.1:14551") from None
+        why = getattr(err, "strerror", None) or str(err)
+        raise Mistake(f"--connect {url}: {why}; {CONNECT_EXAMPLE}") from None
+
+
 def run(args) -> int:
     sets = parse_sets(args.set)
     mission = load_mission(args.mission)
-    conn = mavutil.mavlink_connection(args.connect, source_system=245, source_component=190)
+    conn = connect(args.connect)
     print(f"waiting up to {args.wait:g} s for a vehicle heartbeat on {args.connect} "
           f"(start one with: fahex-sitl run) ...", flush=True)
     try:
@@ -229,9 +251,6 @@ def main(argv: list[str] | None = None) -> int:
         return run(args)
     except (Mistake, MissionFileError) as err:
         print(f"error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:            # a connection string pymavlink cannot open
-        print(f"error: --connect {args.connect}: {err.strerror or err}", file=sys.stderr)
         return 2
     except (TimeoutError, RuntimeError) as err:   # the vehicle stopped answering, or refused the mission
         print(f"error: {err}", file=sys.stderr)

@@ -5,14 +5,14 @@ Example (``fahex_sitl/data/campaigns/mu_paper_box.yaml`` is the shipped μ compa
 
     name: demo
     draws: 100                       # flights per combination
-    scenarios: [hover_pulse.yaml]    # relative to this file
+    scenarios: [hover_pulse.yaml]    # relative to this file, or a shipped scenario by name
     vehicles: [shipped]              # 'shipped' or a vehicle YAML
     boxes:
       - {name: paper, spread: 0.2}                    # every parameter within +-20 %
       - {name: heavy, m: [1.0, 1.3], tau1: [1.0, 2.0], draws: 20}  # factor ranges, the rest nominal
     failures:
       - {name: none}
-      - {name: rotor_out, each_rotor_out_at: 10.0}    # six schedules: rotor 1 ... rotor 6 off at t = 10 s
+      - {name: rotor_out, each_rotor_out_at: 2.0}     # six schedules: rotor 1 ... rotor 6 off at t = 2 s
     seeds: [0, 1]
     linear_check: true               # the linearised sector check of each draw
 
@@ -32,11 +32,14 @@ import numpy as np
 from ..config import ConfigError, spec
 from ..scenarios.spec import Failure
 
-__all__ = ["PARAMETERS", "Box", "FailureSchedule", "Campaign", "FlightSpec", "load_campaign", "flights",
-           "draw_unit", "campaign_hash"]
+__all__ = ["PARAMETERS", "SHIPPED_SCENARIOS", "Box", "FailureSchedule", "Campaign", "FlightSpec", "load_campaign",
+           "flights", "draw_unit", "campaign_hash", "scenario_path"]
 
 #: The uncertain parameters of the μ-analysis (docs/design.md), as factors on their nominal values.
 PARAMETERS = ("m", "Ixx", "Iyy", "Izz", "tau1", "tau2", "tau3", "tau4", "tau5", "tau6")
+
+#: The scenarios shipped with the package (a campaign may name them without a path): ``hover_pulse.yaml``.
+SHIPPED_SCENARIOS = Path(__file__).resolve().parent.parent / "data" / "campaigns"
 
 _RANGE = dict(length=2, min=0.0, min_exclusive=True)
 
@@ -106,7 +109,7 @@ class Sector:
 @dataclass(frozen=True)
 class Campaign:
     name: str = spec()
-    scenarios: tuple[str, ...] = spec(doc="scenario files, relative to the campaign file")
+    scenarios: tuple[str, ...] = spec(doc="scenario files, relative to the campaign file, or shipped ones by name")
     description: str = spec("")
     draws: int = spec(1, min=1, max=10_000_000, doc="flights per combination")
     vehicles: tuple[str, ...] = spec(("shipped",), doc="'shipped' or vehicle YAMLs, relative to the campaign file")
@@ -149,6 +152,19 @@ class FlightSpec:
     linear: tuple[float, float] | None  # (sigma, zeta_min) of the sector check, or None
 
 
+def scenario_path(campaign_file: str | Path, name: str) -> Path:
+    """Where a campaign's scenario ``name`` is: relative to the campaign file, else among the shipped scenarios
+    (:data:`SHIPPED_SCENARIOS`); a ConfigError saying where it looked if in neither."""
+    base = Path(campaign_file).resolve().parent
+    for where in (base, SHIPPED_SCENARIOS):
+        if (where / name).is_file():
+            return where / name
+    shipped = sorted(p.name for p in SHIPPED_SCENARIOS.glob("*.yaml")   # the scenarios, not the campaigns
+                     if "\nscenarios:" not in p.read_text(encoding="utf-8"))
+    raise ConfigError(str(campaign_file), "scenarios", f"{name}: file not found (looked in {base}/ and among the "
+                      f"shipped scenarios: {', '.join(shipped)})")
+
+
 def load_campaign(path: str | Path) -> Campaign:
     """Read a campaign YAML; every file it names must exist (one ConfigError before any flight)."""
     from ..config import from_mapping, parse_yaml, read_text
@@ -161,7 +177,7 @@ def load_campaign(path: str | Path) -> Campaign:
     c = from_mapping(Campaign, data, source)
     base = Path(path).parent
     for i, s in enumerate(c.scenarios):
-        scn = load_scenario(base / s)
+        scn = load_scenario(scenario_path(path, s))
         for f in c.failures:
             for name, fs in f.expand():
                 late = [x.t for x in fs if x.t >= scn.duration]
@@ -185,7 +201,7 @@ def campaign_hash(path: str | Path, c: Campaign) -> str:
     base = Path(path).parent
     h = hashlib.sha256(Path(path).read_bytes())
     for s in c.scenarios:
-        h.update((base / s).read_bytes())
+        h.update(scenario_path(path, s).read_bytes())
     for v in c.vehicles:
         if v != "shipped":
             h.update((base / v).read_bytes())
@@ -198,6 +214,7 @@ def flights(path: str | Path, c: Campaign) -> list[FlightSpec]:
     out = []
     for s in c.scenarios:
         sname = Path(s).stem
+        spath = scenario_path(path, s)
         for v in c.vehicles:
             vname = "shipped" if v == "shipped" else Path(v).stem
             vpath = None if v == "shipped" else str(base / v)
@@ -210,6 +227,6 @@ def flights(path: str | Path, c: Campaign) -> list[FlightSpec]:
                                 fac = tuple(float(x) for x in lo + draw_unit(seed, d) * (hi - lo))
                                 key = f"{sname}|{vname}|{b.name}|{fname}|s{seed}|d{d}"
                                 lin = (c.sector.sigma, c.sector.zeta_min) if c.linear_check else None
-                                out.append(FlightSpec(key, sname, str(base / s), vname, vpath, b.name, fname, fs,
+                                out.append(FlightSpec(key, sname, str(spath), vname, vpath, b.name, fname, fs,
                                                       int(seed), d, fac, lin))
     return out

@@ -16,5 +16,5 @@ def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int
     except ValueError:
         raise ValueError(f"expected HOST:PORT or PORT, got {text!r}") from None
     if not 0 <= p <= 65535:
-        raise ValueError(f"port {p} out of range")
+        raise ValueError(f"port {p} out of range 0..65535")
     return host, p

@@ -74,11 +74,11 @@ def parse_home(text: str) -> GeoPoint:
     """
     parts = [p.strip() for p in str(text).split(",")]
     if len(parts) not in (3, 4):
-        raise ValueError(f"--home expects lat,lon,alt[,yaw], got {text!r}")
+        raise ValueError(f"expected LAT,LON,ALT[,YAW], got {text!r}")
     try:
         values = [float(p) for p in parts]
     except ValueError:
-        raise ValueError(f"--home expects numbers lat,lon,alt[,yaw], got {text!r}") from None
+        raise ValueError(f"expected numbers LAT,LON,ALT[,YAW], got {text!r}") from None
     return GeoPoint(*values)
 
 

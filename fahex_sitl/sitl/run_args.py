@@ -149,6 +149,21 @@ def add_run_parser(sub) -> argparse.ArgumentParser:
     return p
 
 
+#: What a correct value of each parsed option looks like, said after the mistake.
+_EXAMPLES = {"--home": "e.g. --home 47.397742,8.545594,488 (--home=-35.36,... for a south latitude)",
+             "--gcs-remote": "e.g. --gcs-remote 127.0.0.1:14550", "--api-remote": "e.g. --api-remote 127.0.0.1:14540",
+             "--listen": "e.g. --listen 14600 or --listen 127.0.0.1:14600", "--out": "e.g. --out 127.0.0.1:14551"}
+
+
+def _option(option: str, parse, text: str, *extra):
+    """``parse(text, *extra)``, its ValueError turned into a one-line ConfigError naming ``option`` and showing a
+    correct value."""
+    try:
+        return parse(text, *extra)
+    except ValueError as err:
+        raise ConfigError(option, "", f"{err}; {_EXAMPLES[option]}") from None
+
+
 def config_from_args(args: argparse.Namespace) -> DaemonConfig:
     """Validate the command line into a :class:`DaemonConfig` (ConfigError with one line on mistakes)."""
     n = int(args.instance)
@@ -156,23 +171,22 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
         raise ConfigError("--instance", "", f"must be 0..253, got {n}")
     if not (math.isfinite(args.speedup) and 0 <= args.speedup <= 1000):
         raise ConfigError("--speedup", "", f"must be 0..1000 (0: as fast as possible), got {args.speedup}")
-    try:
-        home = parse_home(args.home) if args.home else DEFAULT_HOME
-        links = []
-        if not args.no_gcs:
-            remote = parse_hostport(args.gcs_remote) if args.gcs_remote else ("127.0.0.1", GCS_REMOTE)
-            links.append(LinkConfig("gcs", ("0.0.0.0", GCS_LOCAL_BASE + n), remote))
-        if not args.no_api:
-            remote = parse_hostport(args.api_remote) if args.api_remote else ("127.0.0.1", API_REMOTE_BASE + n)
-            links.append(LinkConfig("api", ("0.0.0.0", API_LOCAL_BASE + n), remote))
-        for i, spec in enumerate(args.listen):
-            links.append(LinkConfig(f"listen{i}", parse_hostport(spec, "0.0.0.0"), None))
-        for i, spec in enumerate(args.out):
-            links.append(LinkConfig(f"out{i}", ("0.0.0.0", 0), parse_hostport(spec)))
-    except ValueError as err:
-        raise ConfigError("command line", "", str(err)) from None
+    home = _option("--home", parse_home, args.home) if args.home else DEFAULT_HOME
+    links = []
+    if not args.no_gcs:
+        remote = _option("--gcs-remote", parse_hostport, args.gcs_remote) if args.gcs_remote \
+            else ("127.0.0.1", GCS_REMOTE)
+        links.append(LinkConfig("gcs", ("0.0.0.0", GCS_LOCAL_BASE + n), remote))
+    if not args.no_api:
+        remote = _option("--api-remote", parse_hostport, args.api_remote) if args.api_remote \
+            else ("127.0.0.1", API_REMOTE_BASE + n)
+        links.append(LinkConfig("api", ("0.0.0.0", API_LOCAL_BASE + n), remote))
+    for i, spec in enumerate(args.listen):
+        links.append(LinkConfig(f"listen{i}", _option("--listen", parse_hostport, spec, "0.0.0.0"), None))
+    for i, spec in enumerate(args.out):
+        links.append(LinkConfig(f"out{i}", ("0.0.0.0", 0), _option("--out", parse_hostport, spec)))
     if not links:
-        raise ConfigError("command line", "", "no link left (--no-gcs and --no-api without --listen/--out)")
+        raise ConfigError("--no-gcs --no-api", "", "no link left: add --listen PORT or --out HOST:PORT")
     for lc in links:                     # before the compile, not after it
         if lc.remote is not None:
             try:
@@ -207,12 +221,52 @@ def config_from_args(args: argparse.Namespace) -> DaemonConfig:
                         log_dir=Path(args.log_dir))
 
 
+def _instance_free(n: int) -> bool:
+    """True if instance ``n``'s two local ports (GCS 18570+n, API 14580+n) can be bound now."""
+    socks = []
+    try:
+        for port in (GCS_LOCAL_BASE + n, API_LOCAL_BASE + n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            socks.append(s)
+            s.bind(("0.0.0.0", port))
+        return True
+    except OSError:
+        return False
+    finally:
+        for s in socks:
+            s.close()
+
+
+def port_clash_advice(err: ConfigError, cfg: DaemonConfig) -> ConfigError:
+    """``err`` with the way out added when a link could not bind its port: for the GCS and API links (whose ports
+    follow ``--instance``), the next instance whose ports are free; for ``--listen``, another port."""
+    if err.key != "bind" or "in use" not in err.detail:
+        return err
+    link = next((lc for lc in cfg.links if f"link {lc.name}" == err.source), None)
+    if link is None:
+        return err
+    port = link.bind[1]
+    if link.name in ("gcs", "api"):
+        free = next((n for n in range(cfg.instance + 1, 254) if _instance_free(n)), None)
+        way_out = (f"run this one with --instance {free} (ports {GCS_LOCAL_BASE + free} and "
+                   f"{API_LOCAL_BASE + free} are free)" if free is not None else "stop the other one")
+        return ConfigError(f"--instance {cfg.instance}", "",
+                           f"the {link.name.upper()} link's port {port} is in use (another fahex-sitl or PX4 SITL?): "
+                           f"{way_out}, or --no-{link.name}")
+    if link.name.startswith("listen"):
+        return ConfigError("--listen", "", f"port {port} is in use: pick another port")
+    return err
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """``fahex-sitl run``: build the daemon, run it until SIGINT/SIGTERM or ``--duration``."""
     from .daemon import SitlDaemon
 
     cfg = config_from_args(args)
-    daemon = SitlDaemon(cfg)
+    try:
+        daemon = SitlDaemon(cfg)
+    except ConfigError as err:
+        raise port_clash_advice(err, cfg) from None
 
     def on_signal(signum, _frame):
         daemon.request_stop(signal.Signals(signum).name)
