@@ -368,17 +368,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
         data.pop("daemon", None)
         _emit(args, data, "\n".join(f"{k:32s} {v}" for k, v in data.items()))
         return report_failures(data)
-    if args.campaign:
-        from .perf.campaign import bench_campaign
+    from .perf.table import format_table
+    from .progress import bar
 
-        data = bench_campaign(flights=48 if args.quick else 96)
-        _emit(args, data, "\n".join(f"{k:48s} {v:10.3f}" for k, v in data.items()))
-        return 0
-    from .perf.bench import run_benchmarks
+    with bar(total=1, desc="bench", unit="step", enabled=not args.json) as b:
+        if args.campaign:
+            from .perf.campaign import bench_campaign
 
-    data = run_benchmarks(quick=args.quick, design=args.design, sitl=not args.no_sitl)
-    lines = [f"{k:32s} {v:10.3f}" for k, v in data.items()]
-    _emit(args, data, "\n".join(lines))
+            data = bench_campaign(flights=48 if args.quick else 96, bar=b)
+        else:
+            from .perf.bench import run_benchmarks
+
+            data = run_benchmarks(quick=args.quick, design=args.design, sitl=not args.no_sitl, bar=b)
+    _emit(args, data, format_table(data))
     return 0
 
 

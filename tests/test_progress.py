@@ -84,3 +84,30 @@ def test_a_bar_starts_no_thread_so_the_worker_pools_fork_a_single_threaded_proce
     with bar(total=3, enabled=True) as b:
         b.update()
     assert not [t.name for t in threading.enumerate() if "tqdm" in t.name]
+
+
+def test_bench_shows_its_steps_on_a_terminal_and_prints_a_table_with_units_and_targets():
+    """``bench --quick --no-sitl``: a bar naming each step on the terminal, then the table: a unit on every figure,
+    the closed loop's target (>= 500 x real time) beside it."""
+    rc, out, shown = run_on_terminal([sys.executable, "-m", "fahex_sitl.cli", "bench", "--quick", "--no-sitl"])
+    assert rc == 0, shown
+    assert "bench: RK4 step" in shown and "bench: closed loop" in shown and "3/3" in shown, shown
+    lines = out.strip().splitlines()
+    assert lines[0].split() == ["figure", "median", "[min", "-", "max]", "target"], out
+    rows = {ln.split("  ")[0]: ln for ln in lines[2:-1]}
+    assert rows["RK4 step of the vehicle and its six motors, compiled"].split()[-1] == "µs"
+    closed = rows["closed loop (1 kHz physics, 500 Hz cascade), no MAVLink"]
+    assert "× real time" in closed and ">= 500" in closed and closed.rstrip().endswith(("met", "NOT MET"))
+    assert "median of 5 runs" in lines[-1]
+
+
+def test_bench_table_marks_each_target_met_or_not():
+    from fahex_sitl.perf.table import FIGURES, format_table
+
+    assert len({f.key for f in FIGURES}) == len(FIGURES)
+    text = format_table({"runs": 5, "rtf": 600.0, "rtf_min": 550.0, "rtf_max": 700.0, "sitl_upload_200_items_s": 0.9,
+                         "sitl_rate_worst_error_1x": 0.0123})
+    rows = text.splitlines()[2:-1]
+    assert "600 [550 - 700] × real time" in rows[0] and rows[0].endswith("met") and "NOT" not in rows[0]
+    assert "0.900 s" in rows[1] and rows[1].endswith("NOT MET")          # target < 0.5 s
+    assert "1.23 %" in rows[2] and rows[2].endswith("met")               # a fraction, printed in per cent

@@ -124,6 +124,19 @@ def format_summary(s: dict) -> list[str]:
     return lines
 
 
+#: What each column of the table plotted is, with its unit.
+COLUMN_LABELS = {"max_pos_error": ("max position error", "m"), "rms_pos_error": ("RMS position error", "m"),
+                 "max_tilt_deg": ("max tilt", "deg"), "lin_max_real": ("slowest pole Re s, linearised", "1/s"),
+                 "lin_min_damping": ("least damping ζ, linearised", "")}
+PARAMETER_LABELS = {"m": "mass m", "Ixx": "I_xx", "Iyy": "I_yy", "Izz": "I_zz",
+                    **{f"tau{i}": f"motor {i} τ" for i in range(1, 7)}}
+
+
+def _axis_label(column: str) -> str:
+    what, unit = COLUMN_LABELS[column]
+    return f"{what} ({unit})" if unit else what
+
+
 def plot_campaign(rows: list[dict], out: str | Path, name: str, sigma: float = 0.6,
                   zeta_min: float = 0.55) -> list[Path]:
     """``campaign_NAME_hist.png`` (metric histograms per box) and ``campaign_NAME_worst.png`` (each parameter's
@@ -136,22 +149,28 @@ def plot_campaign(rows: list[dict], out: str | Path, name: str, sigma: float = 0
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    from matplotlib.ticker import MaxNLocator
+
     boxes = sorted({r["box"] for r in rows})
     lin = "lin_max_real" in rows[0]
     metrics = ["max_pos_error", "rms_pos_error", "max_tilt_deg"] + (["lin_max_real", "lin_min_damping"] if lin else [])
-    fig, axes = plt.subplots(1, len(metrics), figsize=(4 * len(metrics), 3.6))
-    for ax, k in zip(np.atleast_1d(axes), metrics):
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
+    edges = {"lin_max_real": -sigma, "lin_min_damping": zeta_min}
+    for ax, k in zip(axes.ravel(), metrics):
         for b in boxes:
             v = np.array([r[k] for r in rows if r["box"] == b and r.get(k) is not None], dtype=float)
-            if v.size:
-                ax.hist(v, bins=40, alpha=0.6, label=f"{b} ({v.size})")
-        ax.set(xlabel=k, ylabel="flights")
+            if v.size:   # each box as a fraction of its own flights, so that a small box shows beside a large one
+                ax.hist(v, bins=40, alpha=0.6, weights=np.full(v.size, 1.0 / v.size), label=f"{b} ({v.size} flights)")
+        if k in edges:
+            ax.axvline(edges[k], color="r", lw=0.8, ls="--", label=f"sector edge ({edges[k]:g})")
+        ax.set(xlabel=_axis_label(k), ylabel="fraction of the box's flights")
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=6))
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    if lin:
-        np.atleast_1d(axes)[3].axvline(-sigma, color="r", lw=0.8, ls="--", label="sector edge")
-        np.atleast_1d(axes)[4].axvline(zeta_min, color="r", lw=0.8, ls="--", label="sector edge")
-    fig.suptitle(f"campaign {name}: {len(rows)} flights", fontsize=10)
+    for ax in axes.ravel()[len(metrics):]:
+        ax.set_visible(False)
+    fig.suptitle(f"campaign {name}: {len(rows)} flights, the distribution of each measure per uncertainty box"
+                 + (" (linearised: the poles of the drawn plant at hover)" if lin else ""), fontsize=10)
     fig.tight_layout()
     paths = [out / f"campaign_{name}_hist.png"]
     fig.savefig(paths[0], dpi=100)
@@ -170,12 +189,12 @@ def plot_campaign(rows: list[dict], out: str | Path, name: str, sigma: float = 0
                 ax.scatter([r[f"f_{p}"] for r in bad], [r[y] for r in bad], s=6, c="r", marker="x")
         if edge is not None:
             ax.axhline(edge, color="r", lw=0.6, ls="--")
-        ax.set(xlabel=f"{p} factor")
+        ax.set(xlabel=f"{PARAMETER_LABELS[p]}, factor on nominal")
         ax.grid(True, alpha=0.3)
-    axes[0, 0].set_ylabel(y)
-    axes[1, 0].set_ylabel(y)
+    axes[0, 0].set_ylabel(_axis_label(y))
+    axes[1, 0].set_ylabel(_axis_label(y))
     axes[0, 0].legend(fontsize=7, markerscale=4)
-    fig.suptitle(f"campaign {name}: {y} of each flight against each parameter (red x: "
+    fig.suptitle(f"campaign {name}: {_axis_label(y)}, each flight against each uncertain parameter (red x: "
                  f"{'outside the sector' if lin else 'diverged or crashed'})", fontsize=10)
     fig.tight_layout()
     paths.append(out / f"campaign_{name}_worst.png")

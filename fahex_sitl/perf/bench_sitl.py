@@ -32,7 +32,7 @@ from .bench import RUNS, closed_loop_rtf, spread
 from .sitl_process import SitlProcess, grid_mission, looping_mission
 
 __all__ = ["bench_mission_upload", "bench_command_latency", "bench_telemetry_rates", "bench_real_time_factor",
-           "bench_vehicles_at_1x", "run_sitl_benchmarks"]
+           "bench_vehicles_at_1x", "sitl_benchmark_steps", "run_sitl_benchmarks"]
 
 
 def _timed_upload(c: Gcs, items: list, timeout: float = 30.0) -> float:
@@ -294,16 +294,22 @@ def bench_vehicles_at_1x(window_s: float = 5.0, max_n: int = 32) -> dict:
     return out
 
 
+def sitl_benchmark_steps(quick: bool = False) -> list[tuple[str, object]]:
+    """The SITL benchmarks as ``(label, thunk)`` steps (``quick``: shorter windows, a smaller fleet)."""
+    window = 3.0 if quick else 4.0   # seconds per run: at least 3 heartbeats (1 Hz) in each
+    return [("200-item mission upload", lambda: bench_mission_upload(200)),
+            ("COMMAND_ACK latency", lambda: bench_command_latency(100 if quick else 300)),
+            ("telemetry rates at 1x", lambda: bench_telemetry_rates(1.0, window)),
+            ("telemetry rates at 10x", lambda: bench_telemetry_rates(10.0, window)),
+            ("SITL as fast as possible", lambda: bench_real_time_factor(4.0 if quick else 10.0)),
+            ("vehicles at 1x", lambda: bench_vehicles_at_1x(3.0 if quick else 5.0, max_n=4 if quick else 32))]
+
+
 def run_sitl_benchmarks(quick: bool = False) -> dict:
     """Every SITL figure as one flat mapping (``quick``: shorter windows, a smaller fleet)."""
     out: dict = {}
-    out.update(bench_mission_upload(200))
-    out.update(bench_command_latency(100 if quick else 300))
-    window = 3.0 if quick else 4.0   # seconds per run: at least 3 heartbeats (1 Hz) in each
-    out.update(bench_telemetry_rates(1.0, window))
-    out.update(bench_telemetry_rates(10.0, window))
-    out.update(bench_real_time_factor(4.0 if quick else 10.0))
-    out.update(bench_vehicles_at_1x(3.0 if quick else 5.0, max_n=4 if quick else 32))
+    for _, thunk in sitl_benchmark_steps(quick):
+        out.update(thunk())
     return out
 
 

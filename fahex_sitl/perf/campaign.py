@@ -60,7 +60,9 @@ def _pool_run(workers: int, items) -> tuple[float, float]:
     return wall, _cpu_children() - c0
 
 
-def bench_campaign(flights: int = 96, runs: int = 5) -> dict:
+def bench_campaign(flights: int = 96, runs: int = 5, bar=None) -> dict:
+    """The figures of the module docstring; ``bar``: a progress bar (tqdm) advanced once per run and once for the
+    Dask runs."""
     from ..campaign.engine import Engine
     from ..campaign.flight import fly_many
     from .bench import spread
@@ -68,6 +70,9 @@ def bench_campaign(flights: int = 96, runs: int = 5) -> dict:
     items = bench_flights(flights)
     fly_many(items[:2])  # compile / load the numba cache, build the caches of this process
     r1, r2, eff, inproc, pool1, cpu1, cpu2 = [], [], [], [], [], [], []
+    if bar is not None:
+        bar.total = runs + 1
+        bar.set_description("bench --campaign: local pool, 1 and 2 workers")
     for i in range(runs):
         t_in = _timed_run(Engine(workers=1), items)
         if i % 2:  # alternate which of the pair goes first: neither always meets the other jobs' start or end
@@ -83,12 +88,18 @@ def bench_campaign(flights: int = 96, runs: int = 5) -> dict:
         eff.append(r2[-1] / (2.0 * r1[-1]))
         cpu1.append(1e3 * c1 / flights)
         cpu2.append(1e3 * c2 / flights)
+        if bar is not None:
+            bar.update()
+    if bar is not None:
+        bar.set_description("bench --campaign: Dask")
     out = {"campaign_flights": flights, **spread("campaign_flights_per_s_1", r1),
            **spread("campaign_flights_per_s_2", r2), **spread("campaign_scaling_efficiency", eff),
            **spread("campaign_ms_per_flight_in_process", inproc),
            **spread("campaign_overhead_ms_per_flight_local_pool", pool1),
            **spread("campaign_cpu_ms_per_flight_1", cpu1), **spread("campaign_cpu_ms_per_flight_2", cpu2)}
     out.update(_dask_overhead(items, runs, inproc))
+    if bar is not None:
+        bar.update()
     return out
 
 

@@ -140,9 +140,9 @@ def plot_monte_carlo(mc: MonteCarloResult, out_dir: str | Path) -> Path:
         vals = np.array([r[k] for r in mc.runs if r[k] is not None], dtype=float)
         ax.hist(vals, bins=min(30, max(5, len(vals) // 3)), color="tab:blue", alpha=0.8)
         what, unit = METRIC_LABELS[k]
-        ax.set_title(what, fontsize=9)
-        ax.set_xlabel(f"{k} ({unit})")
-        ax.set_ylabel("count (draws)")
+        ax.set_xlabel(f"{what} ({unit})")
+        ax.set_ylabel("draws")
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=5))          # tick labels apart, whatever the range
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(True, alpha=0.3)
     ax = axes.ravel()[-1]
