@@ -114,6 +114,14 @@ def test_redesign_reproduces_the_shipped_artifacts(redesign, shipped):
         assert d["min_damping"] >= 0.7 - 1e-6 and d["slowest_pole_real"] <= -0.65 + 1e-6, name
 
 
+def test_documented_design_figures_match_a_fresh_design(redesign):
+    """The README's and docs/design.md's design figures (tolerances and their sources: tests/doc_figures.py)."""
+    from doc_figures import mismatches
+
+    data, _ = redesign
+    assert mismatches("design", data) == []
+
+
 def test_design_json_reports_the_spread_of_the_local_optima(redesign):
     data, _ = redesign
     for name in LOOP_ORDER:

@@ -154,6 +154,13 @@ def test_no_sampled_draw_violates_the_upper_bound(cascade, analyzed):
     assert check_boundary_pole(unc, np.array(analyzed["modal_worst_delta"]), s_worst) < 1e-8
 
 
+def test_documented_analysis_figures_match_a_fresh_analysis(analyzed):
+    """The README's and docs/design.md's μ figures (tolerances and their sources: tests/doc_figures.py)."""
+    from doc_figures import mismatches
+
+    assert mismatches("analyze", dict(analyzed)) == []
+
+
 def test_analyze_cli_json_keys_and_consistency(analyzed):
     # fahex-sitl analyze --json prints modal_margin, rs_margin, worst_case_gain, nominal_gain, mu_upper, mu_lower
     d = analyzed

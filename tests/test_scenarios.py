@@ -34,8 +34,17 @@ def waypoints():
     return run_file(MISSIONS / "paper_5_2_waypoints.yaml")
 
 
+def test_documented_scenario_figures_match_fresh_flights(hover_payload, waypoints):
+    """The figures docs/campaigns.md and the README quote (tolerances and their sources: tests/doc_figures.py)."""
+    from doc_figures import mismatches
+
+    assert mismatches("scenario_5_1", hover_payload.to_dict()) == []
+    assert mismatches("scenario_5_2", waypoints.to_dict()) == []
+    assert mismatches("scenario_rotor", run_file(MISSIONS / "rotor_failure_hover.yaml").to_dict()) == []
+
+
 def test_sect_5_1_hover_with_payload_recovers(hover_payload):
-    # thresholds in the scenario file, from what we measured: peak error 0.56 m, tilt 21.0 deg, recovery <= 5.6 s
+    # the pass thresholds are in the scenario file
     r = hover_payload
     assert r.status is ExitStatus.COMPLETED
     assert r.passed, r.failures
@@ -61,7 +70,7 @@ def test_sect_5_1_level_when_the_force_suffices_banks_when_not(hover_payload):
 
 
 def test_sect_5_2_waypoints_with_noise_and_disturbances(waypoints):
-    # thresholds in the scenario file (measured: 0.55 m peak, 0.061 m RMS, 20.6 deg, recovery 2.4 s)
+    # the pass thresholds are in the scenario file
     r = waypoints
     assert r.status is ExitStatus.COMPLETED and r.passed, r.failures
     assert r.metrics["waypoints_reached"] == 4
@@ -109,12 +118,15 @@ def test_attitude_held_independently_of_position():
 
 
 def test_monte_carlo_200_draws_keep_scenario_2_stable():
-    # issue: 200 draws of m, I_xx, I_yy, I_zz and six motor time constants within +-20 %
+    # 200 draws of m, I_xx, I_yy, I_zz and six motor time constants within +-20 % (the documented Monte Carlo)
+    from doc_figures import mismatches
+
     mc = monte_carlo(MISSIONS / "paper_5_2_waypoints.yaml", draws=200, spread=0.2, seed=0)
     s = mc.summary()
     assert s["n_draws"] == 200 and s["stable"] == 200
     assert s["metrics"]["max_pos_error"]["max"] < 1.0
     assert all(r["status"] == "completed" for r in mc.runs)
+    assert mismatches("montecarlo", s) == []
 
 
 def test_scenario_cli_json_and_recording(tmp_path):
@@ -167,7 +179,7 @@ def test_the_daemons_whole_stack_never_imports_the_design_side():
 
 
 def test_scheduled_rotor_failure_keeps_the_vehicle_upright():
-    # failures scheduled from a scenario file; rotor 3 off at 5 s (measured: tilt 0.27 deg, 0.11 m)
+    # failures scheduled from a scenario file; rotor 3 off at 5 s
     r = run_file(MISSIONS / "rotor_failure_hover.yaml")
     assert r.passed, r.failures
     assert r.loop.health[2] == 0.0
