@@ -21,8 +21,8 @@ How a document is run (one test per document, its blocks in order, in one workin
 - A Python block that talks to the PX4 API port (14540) or GCS port (14550) is run while a ``fahex-sitl run
   --speedup 10`` flies in the background, as its text says.
 - Install lines (``pip install``) are not run here: the quick start's are what ``.ci/run`` runs before this suite
-  (checked: its command is the README's, verbatim), the wheel's are what ``tests/test_wheel.py`` runs. Every block
-  with a ``pip install`` line must be one of :data:`INSTALL_BLOCKS`; the rest of such a block runs.
+  (checked: its command is the README's, verbatim), the wheel's are what ``tests/test_wheel.py`` runs. Every
+  ``pip install`` line must be one of :data:`INSTALL_LINES`, which says what of it runs here.
 """
 
 from __future__ import annotations
@@ -53,12 +53,12 @@ NOT_RUN = {"text", "console", "yaml", "toml", "json"}     # yaml & co. only as f
 LONG = {"fahex-sitl campaign fahex_sitl/data/campaigns/mu_paper_box.yaml":
         dict(after_s=20.0, status=130, why="11,000 flights, about 4 min on 2 cores; Ctrl-C keeps what is done")}
 
-#: Blocks with install lines, and who runs those lines.
-INSTALL_BLOCKS = {
-    "pip install -e . && fahex-sitl run": ".ci/run installs the package before the suite",
-    'pip install -e ".[test]" && python -m pytest -q --durations=15': ".ci/run runs this line, verbatim",
-    "pip install build && python -m build": "tests/test_wheel.py builds the sdist and wheel",
-    "pip install dist/fahex_sitl-*.whl": "tests/test_wheel.py installs the wheel into a fresh venv",
+#: Lines with installs: who runs them, and what of the line runs here (None: nothing).
+INSTALL_LINES = {
+    "pip install -e . && fahex-sitl run": (".ci/run installs the package before the suite", "fahex-sitl run"),
+    'pip install -e ".[test]" && python -m pytest -q --durations=15': (".ci/run runs this line, verbatim", None),
+    "pip install build && python -m build": ("tests/test_wheel.py builds the sdist and the wheel", None),
+    "pip install dist/fahex_sitl-*.whl": ("tests/test_wheel.py installs the wheel into a fresh venv and flies", None),
 }
 
 
@@ -160,14 +160,15 @@ def foreground_run(text: str) -> bool:
     return False
 
 
-def without_installs(text: str) -> str:
-    """The block with its install commands taken out (``pip install X && Y`` keeps ``Y``)."""
+def without_installs(b: Block) -> str:
+    """The block with each install line replaced by what of it runs here (:data:`INSTALL_LINES`)."""
     lines = []
-    for line in text.splitlines():
-        code, hash_, comment = line.partition("#")
+    for line in b.text.splitlines():
+        code = line.split("#", 1)[0].strip()
         if "pip install" in code:
-            rest = code.split("&&", 1)[1].strip() if "&&" in code else ""
-            if not rest or "pytest" in rest:     # the suite itself: .ci/run runs it
+            assert code in INSTALL_LINES, f"{b.where}: an install line no test runs: {code!r}"
+            rest = INSTALL_LINES[code][1]
+            if rest is None:
                 continue
             line = rest
         lines.append(line)
@@ -176,15 +177,9 @@ def without_installs(text: str) -> str:
 
 def run_block(b: Block, cwd: Path) -> str:
     """Run one block; returns its output (AssertionError with the output if it fails)."""
-    text = b.text
-    if "pip install" in text:
-        for line in text.splitlines():
-            code = line.split("#", 1)[0].strip()
-            if "pip install" in code:
-                assert code in INSTALL_BLOCKS, f"{b.where}: an install line no test runs: {code!r}"
-        text = without_installs(text)
-        if not text.strip():
-            return ""
+    text = without_installs(b)
+    if not text.strip():
+        return ""
     long = next((v for k, v in LONG.items() if k in text), None)
     script = cwd / f"block_{b.doc}_{b.line}.{'py' if b.lang == 'python' else 'sh'}"
     if b.lang == "python":

@@ -100,13 +100,26 @@ def read_tlog(path: Path) -> list:
     return out
 
 
+def documented_mavproxy_options() -> list[str]:
+    """The options of the MAVProxy command docs/sitl.md gives (``mavproxy.py --master=URL OPTIONS``), but --master."""
+    from sitl_helpers import ROOT
+
+    text = (ROOT / "docs" / "sitl.md").read_text(encoding="utf-8")
+    m = re.search(r"^\$ mavproxy\.py (--master=udpin:0\.0\.0\.0:14550)(.*)$", text, re.M)
+    assert m, "docs/sitl.md gives no 'mavproxy.py --master=udpin:0.0.0.0:14550 ...' command"
+    return m.group(2).split()
+
+
 def test_square_mission_with_mavproxy(fahex_sitl, tmp_path):
-    state = tmp_path / "mavproxy"
-    state.mkdir()
+    """MAVProxy run as docs/sitl.md says (its --master pointed at the fixture's vehicle), from a directory it must
+    leave as it found it but for log/: its state (mav.tlog, mav.tlog.raw, mav.parm) goes under --state-basedir."""
+    options = documented_mavproxy_options()
+    assert any(o.startswith("--state-basedir=") for o in options), options
+    state = tmp_path / options[[o.startswith("--state-basedir=") for o in options].index(True)].split("=", 1)[1]
     square = MISSIONS / "square.waypoints"
     sitl = fahex_sitl(speedup=10)
-    mp = Shell([*mavproxy_command(), f"--master={sitl.pymavlink_url}", f"--state-basedir={state}",
-                "--aircraft=sitl"], cwd=tmp_path)
+    before = set(tmp_path.iterdir())
+    mp = Shell([*mavproxy_command(), f"--master={sitl.pymavlink_url}", *options], cwd=tmp_path)
     try:
         mp.expect(r"Detected vehicle 1:1", 60)
         mp.expect(r"Received \d+ parameters", 60)          # the FTP attempt is NAKed: straight to the list
@@ -133,7 +146,7 @@ def test_square_mission_with_mavproxy(fahex_sitl, tmp_path):
         pos = mp.send("status HEARTBEAT")                  # MAVProxy's own record of the last heartbeat
         mp.expect(r"base_mode : 29\b", 20, pos)             # 0x1D: Hold, disarmed
         # what MAVProxy received, from its telemetry log (written by a background thread: wait for it)
-        logs = list(state.rglob("flight.tlog"))
+        logs = list(state.rglob("*.tlog"))
         assert logs, f"no MAVProxy tlog under {state}"
         deadline = time.monotonic() + 30.0
         while True:
@@ -147,6 +160,9 @@ def test_square_mission_with_mavproxy(fahex_sitl, tmp_path):
     finally:
         mp.close()
     assert not mp.terminated, "MAVProxy did not quit at the end of its input"   # (it exits with status 1)
+    left = {p.name for p in set(tmp_path.iterdir()) - before}
+    assert left <= {"log"}, f"MAVProxy left {sorted(left)} in its working directory"
+    assert {p.name for p in state.iterdir()} >= {"mav.tlog", "mav.tlog.raw", "mav.parm"}
     assert sitl.stop() == 0
     assert sitl.stats.get("handler_errors", 0) == 0
     assert reached == list(range(6))
