@@ -250,8 +250,9 @@ def cmd_design(args: argparse.Namespace) -> int:
                      f"{d['seconds']:7.1f}")
     lines.append("criterion: max of the Eq. (12) channel norms on P(s) of Eq. (11), for both designs")
     th = loops_out["thrust"]
-    lines.append(f"thrust: bandwidth {th['bandwidth_rad_s']:.3f} rad/s (paper 1.25), ||T_d->z1|| = "
-                 f"{th['channel_norms']['d->z1']:.4f} (paper 0.0180)")
+    lines.append(f"thrust: bandwidth {th['bandwidth_rad_s']:.3f} rad/s (paper 1.25), weighted ||W_e S_d W_d|| = "
+                 f"{th['channel_norms']['d->z1']:.4f} (the paper's 0.0180 is the unweighted d -> e: fahex-sitl "
+                 f"analyze)")
     for m, c in cascade.items():
         lines.append(f"cascade ({m}): {'stable' if c['stable'] else 'UNSTABLE'}, slowest pole Re = "
                      f"{c['slowest_pole_real']:.3f} (paper < -0.65), min damping {c['min_damping']:.3f} "

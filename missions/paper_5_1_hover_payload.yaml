@@ -22,10 +22,8 @@ disturbances:
   - {kind: payload_kick, axis: y, value: 2.0, t_start: 40.0}
   - {kind: force, axis: y, value: -1.5, t_start: 57.0}
   - {kind: payload_kick, axis: x, value: 0.8, t_start: 70.0}
-# thresholds from what the earlier design measured (peak error 0.57 m, tilt 21.1 deg, longest recovery 5.6 s after
-# the -1.8 N step at 15 s that exceeds the attainable lateral force), with margin; the shipped controllers measure
-# 0.43 m, 21.6 deg, 2.0 s (fahex-sitl scenario); the 3 m pendulum keeps
-# swinging after a kick (nothing damps it but the drone), hence the 0.15 m band
+# pass thresholds, with margin above what the shipped controllers fly here (docs/campaigns.md has the current
+# figures); the 3 m pendulum keeps swinging after a kick (nothing damps it but the drone), hence the 0.15 m band
 recovery_band: 0.15
 pass:
   end: [completed]

@@ -20,10 +20,8 @@ disturbances:
   - {kind: force, axis: x, value: -1.6, t_start: 55.0, duration: 3.0}
 recovery_band: 0.15
 metrics_after: 0.0
-# thresholds from what the earlier design measured (nominal: 0.55 m peak error, 0.061 m RMS, tilt 20.6 deg, recovery
-# 2.4 s; 200 Monte Carlo draws at +-20 %, seed 0: at most 0.66 m, 0.074 m, 23.6 deg, 2.7 s), with margin; the shipped
-# controllers measure 0.42 m, 0.044 m, 21.3 deg, 2.0 s nominal and at most 0.52 m, 0.056 m, 23.5 deg, 2.4 s over the
-# same 200 draws
+# pass thresholds, with margin above what the shipped controllers fly here and over a 200-draw Monte Carlo at
+# +-20 % (docs/campaigns.md has the current figures)
 pass:
   end: [completed]
   max_pos_error: 0.8

@@ -1,4 +1,4 @@
-# Issue 7: rotor 3 fails while hovering at 8 m; the scenario runner keeps the cascade flying (no landing logic here,
+# Rotor 3 fails while hovering at 8 m; the scenario runner keeps the cascade flying (no landing logic here,
 # that is the SITL's job): the vehicle must stay upright and near its hover point on five rotors.
 name: rotor_failure_hover
 description: one of six rotors off in hover (the allocation gives up yaw first)

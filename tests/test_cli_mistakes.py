@@ -98,7 +98,7 @@ def test_unwritable_output_is_one_line(tmp_path):
 
 def test_monte_carlo_worker_error_reaches_the_user_as_one_line(tmp_path):
     """The scenario reads fine but names a vehicle file that is missing: the workers fail (a ConfigError, which
-    now pickles back) and the user sees its one line, not a BrokenProcessPool."""
+    pickles back) and the user sees its one line, not a BrokenProcessPool."""
     scn = tmp_path / "scn.yaml"
     scn.write_text(open(WAYPOINTS).read().replace("name: paper_5_2_waypoints",
                                                   "name: broken\nvehicle: missing_vehicle.yaml"))

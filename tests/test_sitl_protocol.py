@@ -554,8 +554,8 @@ def test_offboard_setpoints_attitude_override_and_setpoint_loss():
 
 
 def test_offboard_step_settles_and_roll_override_holds_position():
-    # (was a limit cycle while the reference accelerated at 2 m/s^2, beyond the lateral force: the vehicle banked
-    # during every manoeuvre; the reference now keeps m a inside the force, 1 m/s^2)
+    # (a reference accelerating at 2 m/s^2, beyond the lateral force, makes the vehicle bank in every manoeuvre and
+    # can end in a limit cycle; the reference keeps m a inside the force, 1 m/s^2)
     b, stream = _offboard_bench()
     stream(0.3, 0, 0, -4)
     assert b.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0)[0] == 0
