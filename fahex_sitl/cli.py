@@ -361,7 +361,8 @@ def _engine_options(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Speed figures (the README's speed table); ``--soak``: memory growth and clock drift over hours of flight."""
+    """Speed figures as a table with units and targets (docs/speed.md); ``--soak``: memory growth and clock drift
+    over hours of flight."""
     if args.soak is not None:
         from .perf.soak import report_failures, run_soak
 

@@ -38,7 +38,7 @@ def test_bench_prints_rk4_figure():
     names = ("rk4_us_per_step", "rk4_payload_us_per_step", "rk4_us_per_python_call", "rtf", "rtf_payload")
     for name in names:
         assert 0.0 < data[f"{name}_min"] <= data[name] <= data[f"{name}_max"], name
-    # the fields the README's speed table quotes, and no others
+    # the fields docs/speed.md quotes, and no others
     assert set(data) == {"runs"} | {f"{n}{s}" for n in names for s in ("", "_min", "_max")}
 
 

@@ -103,8 +103,8 @@ def workdir(tmp: Path) -> Path:
 
 
 def environment() -> dict:
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("PYTEST_", "PYTHONPATH", "COV_", "FAHEX_SITL_FORK"))}
+    env = {k: v for k, v in os.environ.items()      # a user's shell: nothing this test process set for itself
+           if not k.startswith(("PYTEST_", "PYTHONPATH", "COV_", "FAHEX_SITL_FORK", "MAVLINK"))}
     env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
     env["PYTHONUNBUFFERED"] = "1"
     return env
@@ -248,3 +248,30 @@ def test_document_blocks_run_as_written(doc, tmp_path):
             run_block(b, cwd)
             ran += 1
     assert ran > 0
+
+
+def _anchors(path: Path) -> set[str]:
+    """GitHub's heading anchors of a markdown file."""
+    out = set()
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if line.startswith("#"):
+            title = line.lstrip("#").strip().lower()
+            out.add(re.sub(r"\s", "-", re.sub(r"[^\w\s-]", "", title)))
+    return out
+
+
+def test_links_and_images_resolve():
+    """Every relative link and image of the README and docs/ names a file that exists (and a heading that exists)."""
+    bad = []
+    for doc in DOCS:
+        text = FENCE.sub("", doc.read_text(encoding="utf-8"))
+        for target in re.findall(r"\]\(([^)\s]+)\)", text):
+            if re.match(r"[a-z]+://", target):
+                continue
+            file, _, anchor = target.partition("#")
+            dest = (doc.parent / file) if file else doc
+            if not dest.exists():
+                bad.append(f"{doc.name}: {target}: no {dest.relative_to(ROOT)}")
+            elif anchor and dest.suffix == ".md" and anchor not in _anchors(dest):
+                bad.append(f"{doc.name}: {target}: no heading #{anchor} in {dest.name}")
+    assert bad == []

@@ -64,7 +64,7 @@ def test_mission_round_trip_and_refusal(gcs, retry_s):
 
 def test_sitl_bench_figures_through_the_same_client():
     """Two of ``fahex-sitl bench``'s SITL figures, cut short: each a median with its min and max beside it, named
-    as the README's speed table names them (their values are the machine's, never asserted on)."""
+    as docs/speed.md names them (their values are the machine's, never asserted on)."""
     from fahex_sitl.perf.bench_sitl import bench_command_latency, bench_mission_upload
 
     up = bench_mission_upload(n_items=20, runs=2)

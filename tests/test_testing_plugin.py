@@ -1,6 +1,6 @@
-"""``fahex_sitl.testing`` and its pytest plugin: a user's own test file flies two vehicles at once through
-the ``fahex_sitl`` fixture, a failing test's report carries the daemon logs and tlogs, and the class works as a
-context manager outside pytest."""
+"""``fahex_sitl.testing`` and its pytest plugin: a failing test's report carries the daemon logs and tlogs, and the
+class works as a context manager outside pytest. (A user's own test file flying two vehicles at once through the
+``fahex_sitl`` fixture is docs/testing.md's example, which tests/test_docs_blocks.py runs as a user would.)"""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from fahex_sitl.testing import Sitl, SitlError
-from sitl_helpers import MISSIONS, ROOT, download_mission, read_all_params, warm_numba_cache
+from sitl_helpers import MISSIONS, download_mission, read_all_params, warm_numba_cache
 
 pytestmark = pytest.mark.slow
 
@@ -23,28 +23,12 @@ def _warm():
     warm_numba_cache()
 
 
-def readme_example() -> str:
-    """The README's complete example test file (the fenced block that starts with ``# test_two_vehicles.py``)."""
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    m = re.search(r"```python\n(# test_two_vehicles\.py.*?)```", text, re.S)
-    assert m, "README has no '# test_two_vehicles.py' example"
-    return m.group(1)
-
-
 def run_user_pytest(directory: Path, *args: str) -> subprocess.CompletedProcess:
     """pytest in ``directory`` as a user runs it: the plugin comes from the installed package's entry point only."""
     env = {k: v for k, v in os.environ.items() if k not in ("PYTEST_ADDOPTS", "PYTEST_PLUGINS", "PYTHONPATH",
                                                               "PYTEST_DISABLE_PLUGIN_AUTOLOAD", "MAVLINK20")}
     return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args],
                           cwd=directory, env=env, capture_output=True, text=True, timeout=600)
-
-
-def test_users_test_file_flies_two_vehicles_at_once(tmp_path):
-    assert ROOT not in tmp_path.parents                       # outside the repository: no conftest, no pyproject
-    (tmp_path / "test_two_vehicles.py").write_text(readme_example())
-    r = run_user_pytest(tmp_path)
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert "1 passed" in r.stdout
 
 
 def test_failing_test_report_carries_daemon_log_and_tlog(tmp_path):
