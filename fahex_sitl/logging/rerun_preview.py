@@ -115,7 +115,11 @@ def _overview(ax: Any, s: _Scene, idx: list[int], body_scale: float) -> None:
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.set_zlabel("up = −down (m)")
-    ax.legend(loc="upper left", fontsize=8)
+    from matplotlib.lines import Line2D
+
+    handles = ax.get_legend_handles_labels()[0] + [Line2D([], [], color="orange", lw=1.5, label="rotor thrust"),
+                                                   Line2D([], [], color="red", lw=2.0, label="external force")]
+    ax.legend(handles=handles, loc="upper left", fontsize=8)
     ax.set_title(f"Flight, {s.t[-1]:.0f} s (airframe and arrows ×{body_scale:g})", fontsize=10)
     run = _enu(s.pos[-1] - s.pos[0])
     azim = math.degrees(math.atan2(run[1], run[0])) - 70.0 if math.hypot(run[0], run[1]) > 0.5 else -125.0
@@ -156,7 +160,7 @@ def render_preview(loop: ClosedLoop, path: str | Path, *, instants: Sequence[flo
     ----------
     loop : :class:`fahex_sitl.sim.ClosedLoop` after a logged run
     path : output image (PNG)
-    instants : times (s) at which the vehicle is drawn (default: six spread over the run)
+    instants : times (s) at which the vehicle is drawn (default: up to six spread over the run, one per place)
     close_up : time (s) of the true-scale panel (default: the middle instant)
     body_scale : enlargement of the airframe and its arrows in the overview
     dpi : resolution
@@ -172,8 +176,13 @@ def render_preview(loop: ClosedLoop, path: str | Path, *, instants: Sequence[flo
         raise ValueError("loop has no log rows")
     s = _Scene.read(loop)
     if instants is None:
-        instants = np.linspace(s.t[0], s.t[-1], 6)
-    idx = [int(np.clip(np.searchsorted(s.t, ti), 0, rows - 1)) for ti in instants]
+        idx = []
+        for ti in np.linspace(s.t[0], s.t[-1], 12):   # one drawing per place: a vehicle back at a spot it was
+            i = int(np.clip(np.searchsorted(s.t, ti), 0, rows - 1))   # drawn at adds only clutter
+            if len(idx) < 6 and all(np.linalg.norm(s.pos[i] - s.pos[j]) > 1.0 for j in idx):
+                idx.append(i)
+    else:
+        idx = [int(np.clip(np.searchsorted(s.t, ti), 0, rows - 1)) for ti in instants]
     ic = idx[len(idx) // 2] if close_up is None else int(np.clip(np.searchsorted(s.t, close_up), 0, rows - 1))
     fig = Figure(figsize=(13, 6.2))
     _overview(fig.add_subplot(1, 2, 1, projection="3d"), s, idx, body_scale)

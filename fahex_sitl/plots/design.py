@@ -103,9 +103,12 @@ def plot_cascade_poles(modes: dict, out_dir: str | Path) -> Path:
     """Poles of the linearised, discretised cascade with motors (``{label: CascadeModes}``)."""
     out = Path(out_dir)
     fig, ax = plt.subplots(figsize=(7, 5.5))
+    names = {"force_first": "force-first lateral split (runtime)", "paper": "literal Fig. 2 scheme (tilt references)"}
+    off = 0
     for (label, m), style in zip(modes.items(), ("bx", "r+", "g.")):
         ax.plot(m.poles.real, m.poles.imag, style, ms=8,
-                label=f"{label}: slowest Re {m.slowest_real:.2f}, min ζ {m.min_damping:.2f}")
+                label=f"{names.get(label, label)}: slowest Re {m.slowest_real:.2f}, min ζ {m.min_damping:.2f}")
+        off = max(off, int(np.sum(m.poles.real < -30)))
     r = np.linspace(0, 30, 2)
     ax.plot(-0.7 * r, 0.714 * r, "k:", lw=0.8, label="ζ = 0.7")
     ax.plot(-0.7 * r, -0.714 * r, "k:", lw=0.8)
@@ -115,7 +118,8 @@ def plot_cascade_poles(modes: dict, out_dir: str | Path) -> Path:
     ax.grid(True, alpha=0.3)
     ax.set_xlabel("Re (1/s)")
     ax.set_ylabel("Im (rad/s)")
-    ax.set_title("Whole cascade at hover: guidance around the inner loops, motors, 500 Hz controllers", fontsize=9)
+    ax.set_title("Whole cascade at hover: guidance around the inner loops, motors, 500 Hz controllers"
+                 + (f"\n({off} faster poles, Re < −30 1/s, off the plot)" if off else ""), fontsize=9)
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     p = out / "cascade_poles.png"

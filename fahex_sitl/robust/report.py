@@ -234,21 +234,22 @@ def plot_analysis(r: dict, out: Path) -> list[Path]:
     ax[0].semilogx(w[m], c["rs_lo"][m], "rx", label="lower")
     if r.get("rs_mu_infinity"):
         ax[0].axhline(r["rs_mu_infinity"], color="k", ls=":", lw=0.8,
-                      label=f"mu at s = inf: {r['rs_mu_infinity']:.3f} (parameter reaches 0)")
-    ax[0].set(xlabel="w (rad/s)", ylabel="mu", title=f"robust stability, margin {r['rs_margin']:.3f}")
+                      label=f"μ at s = ∞: {r['rs_mu_infinity']:.3f} (a parameter reaches 0)")
+    ax[0].set(xlabel="ω (rad/s), s = jω", ylabel="μ (upper and lower bound)",
+              title=f"robust stability: μ on the jω axis, margin {r['rs_margin']:.3f}")
     s = c["md_s"]
     ax[1].semilogx(np.abs(s), c["md_up"], ".-", ms=2, label="upper (D-G)")
     m = c["md_lo"] > 0
     ax[1].semilogx(np.abs(s)[m], c["md_lo"][m], "rx", label="lower")
-    ax[1].set(xlabel="|s| on the sector boundary", ylabel="mu",
-              title=f"modal (Re<-0.6, zeta>0.55), margin {r['modal_margin']:.3f}")
+    ax[1].set(xlabel="|s| (rad/s) along the sector boundary", ylabel="μ (upper and lower bound)",
+              title=f"modal: μ on the boundary of Re < −0.6, ζ > 0.55, margin {r['modal_margin']:.3f}")
     w_wc = np.maximum(c["wc_w"], 1e-4)
     ax[2].semilogx(w_wc, c["wc_up"], ".-", ms=4, label="worst case over the box (upper bound)")
     ax[2].semilogx(w_wc, c["wc_nom"], "--", label="nominal")
     for key, ls, what in (("nominal_gain", ":", "nominal"), ("worst_case_gain", "-.", "worst case")):
         if key in r["paper"]:
             ax[2].axhline(r["paper"][key], color="k", lw=0.6, ls=ls, label=f"paper {what} {r['paper'][key]}")
-    ax[2].set(xlabel="w (rad/s)", ylabel="|d -> e| (m per N)", title="thrust loop: unweighted disturbance gain")
+    ax[2].set(xlabel="ω (rad/s)", ylabel="|d → e| (m per N)", title="thrust loop: unweighted disturbance gain")
     for a, where in zip(ax, ("upper left", "upper left", "center left")):   # where no curve runs
         a.grid(True, which="both", alpha=0.3)
         a.legend(loc=where, fontsize=8)
