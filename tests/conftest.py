@@ -16,8 +16,9 @@ _SHARED_FIXTURES = ("redesign", "cascade", "analyzed")
 #: pytest-xdist hands out tests in collection order, so a long group that came last would run alone at the end
 #: while the other worker idles.
 _LONGEST_FIRST = ("tests/test_mu.py", "tests/test_design.py", "tests/test_campaign.py",
+                  "tests/test_docs_blocks.py::test_document_blocks_run_as_written[campaigns.md]",
                   "tests/test_scenarios.py::test_monte_carlo_200_draws", "tests/test_fuzz.py",
-                  "tests/test_link_faults.py")
+                  "tests/test_docs_blocks.py", "tests/test_wheel.py", "tests/test_link_faults.py")
 
 
 def _rank(item) -> int:
