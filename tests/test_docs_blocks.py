@@ -275,3 +275,23 @@ def test_links_and_images_resolve():
             elif anchor and dest.suffix == ".md" and anchor not in _anchors(dest):
                 bad.append(f"{doc.name}: {target}: no heading #{anchor} in {dest.name}")
     assert bad == []
+
+
+#: Wording that tells how the code got here instead of what it does (history belongs in commit messages).
+HISTORY = re.compile(r"\b(earlier|last|previous|two) sessions?\b|\bruns? [A-D] and [A-D]\b|\bprevious code\b|"
+                     r"found and fixed|half an hour (earlier|ago)|\bsessions? ago\b|#\s*issue \d+|\bissue \d+:|"
+                     r"\bthe old code\b|\bnow fixed\b|\bpreviously\b|\bthe earlier design\b|\bwe shipped before\b",
+                     re.I)
+
+
+def test_readme_is_short_and_nothing_shipped_tells_history():
+    assert len((ROOT / "README.md").read_text(encoding="utf-8").splitlines()) <= 250
+    files = [*DOCS, *(ROOT / "fahex_sitl").rglob("*.py"), *(ROOT / "fahex_sitl" / "data").rglob("*.yaml"),
+             *(ROOT / "missions").iterdir(), *(ROOT / "tools").glob("*.py"), *(ROOT / "tests").glob("*.py"),
+             ROOT / "pyproject.toml"]
+    bad = []
+    for f in files:
+        for n, line in enumerate(f.read_text(encoding="utf-8").splitlines(), 1):
+            if HISTORY.search(line) and f.name != "test_docs_blocks.py":
+                bad.append(f"{f.relative_to(ROOT)}:{n}: {line.strip()}")
+    assert bad == []
