@@ -215,14 +215,25 @@ def machine() -> str:
     return f"a {os.cpu_count()}-core {model} ({platform.system()} {release})"
 
 
-def stamp_text(measured: bool, when: datetime.date | None = None) -> str:
+def run_record() -> dict:
+    """When, where and under what load a source is run (kept in its saved JSON as ``_run``)."""
     from fahex_sitl import __version__
 
-    when = when or datetime.date.today()
-    return f"{'measured' if measured else 'generated'} {when.isoformat()} on {machine()}, fahex-sitl {__version__}"
+    return {"date": datetime.date.today().isoformat(), "machine": machine(), "version": __version__,
+            "load_average": round(os.getloadavg()[0], 1) if hasattr(os, "getloadavg") else None}
 
 
-STAMP_FORMAT = re.compile(r"(measured|generated) (\d{4}-\d{2}-\d{2}) on a \d+-core .+ \(.+\), fahex-sitl \S+$")
+def stamp_text(measured: bool, run: dict | None = None) -> str:
+    """``measured 2026-12-21 on a 2-core ... (Linux 6.18), load average 0.3, fahex-sitl 0.1.0``: a speed figure's
+    stamp says how busy the machine was when the run started (other jobs slow every figure down)."""
+    run = run or run_record()
+    load = f", load average {run['load_average']:g}" if measured and run.get("load_average") is not None else ""
+    return (f"{'measured' if measured else 'generated'} {run['date']} on {run['machine']}{load}, "
+            f"fahex-sitl {run['version']}")
+
+
+STAMP_FORMAT = re.compile(r"(measured|generated) (\d{4}-\d{2}-\d{2}) on a \d+-core .+ \(.+\)"
+                          r"(, load average [\d.]+)?, fahex-sitl \S+$")
 
 
 def used_sources(paths=DOCS) -> dict[str, list[str]]:
@@ -240,16 +251,18 @@ def run_source(name: str, img: Path | None, tmp: Path) -> dict:
     """Run one source (in the repository root) and return its parsed JSON."""
     src = SOURCES[name]
     if src.argv is None:
-        return fuzz_counts()
+        return {**fuzz_counts(), "_run": run_record()}
     env = dict(os.environ)
     for k, v in src.env.items():
         env[k] = v.replace("{tmp}", str(tmp))
     cmd = [sys.executable, "-m", "fahex_sitl.cli", *src.argv(tmp, img)]
     print(f"refresh_docs: {name}: fahex-sitl {' '.join(cmd[3:])}", file=sys.stderr, flush=True)
+    record = run_record()
     r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     if r.returncode not in (0, 1) or not r.stdout.strip():
         raise SystemExit(f"error: {name}: fahex-sitl exited {r.returncode}: {r.stderr.strip()[-2000:]}")
     data = json.loads(r.stdout)
+    data["_run"] = record
     if img is not None:
         for pattern in src.collect:
             for f in tmp.glob(pattern):
@@ -313,9 +326,12 @@ def main(argv: list[str] | None = None) -> int:
             data[name] = derive(name, run_source(name, IMG if args.figures else None, sub))
             saved.write_text(json.dumps(data[name], indent=1, sort_keys=True, default=float) + "\n")
     # a group's stamp: the speed sources, and a deterministic one whose wall time is quoted (the campaign)
-    stamps = {n: stamp_text(True) for n in data if SOURCES[n].measured or n == "campaign_mu"}
+    unknown_load = {**run_record(), "load_average": None}     # JSON saved without its run record: load unknown
+    stamps = {n: stamp_text(True, data[n].get("_run", unknown_load)) for n in data
+              if SOURCES[n].measured or n == "campaign_mu"}
     if any(not SOURCES[n].measured for n in data):
-        stamps["figures"] = stamp_text(False)
+        stamps["figures"] = stamp_text(False, next(data[n]["_run"] for n in data if "_run" in data[n])
+                                       if any("_run" in data[n] for n in data) else None)
     for p in DOCS:
         old = p.read_text(encoding="utf-8")
         new = rewrite(old, data, stamps)
