@@ -51,7 +51,7 @@ NOT_RUN = {"text", "console", "yaml", "toml", "json"}     # yaml & co. only as f
 #: Blocks (by a line they contain) that run longer than a test should: SIGINT after the bound, and the status the
 #: documents give for Ctrl-C.
 LONG = {"fahex-sitl campaign fahex_sitl/data/campaigns/mu_paper_box.yaml":
-        dict(after_s=20.0, status=130, why="11,000 flights, about 4 min on 2 cores; Ctrl-C keeps what is done")}
+        dict(after_s=10.0, status=130, why="11,000 flights, about 4 min on 2 cores; Ctrl-C keeps what is done")}
 
 #: Lines with installs: who runs them, and what of the line runs here (None: nothing).
 INSTALL_LINES = {
