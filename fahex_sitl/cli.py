@@ -196,8 +196,9 @@ def cmd_design(args: argparse.Namespace) -> int:
                      f"{d['seconds']:7.1f}")
     lines.append("criterion: max of the Eq. (12) channel norms on P(s) of Eq. (11), for both designs")
     th = loops_out["thrust"]
-    lines.append(f"thrust: bandwidth {th['bandwidth_rad_s']:.3f} rad/s (paper 1.25), ||T_d->z1|| = "
-                 f"{th['channel_norms']['d->z1']:.4f} (paper 0.0180)")
+    lines.append(f"thrust: bandwidth {th['bandwidth_rad_s']:.3f} rad/s (paper 1.25), weighted ||W_e S_d W_d|| = "
+                 f"{th['channel_norms']['d->z1']:.4f} (the paper's 0.0180 is the unweighted d -> e: fahex-sitl "
+                 f"analyze)")
     for m, c in cascade.items():
         lines.append(f"cascade ({m}): {'stable' if c['stable'] else 'UNSTABLE'}, slowest pole Re = "
                      f"{c['slowest_pole_real']:.3f} (paper < -0.65), min damping {c['min_damping']:.3f} "
@@ -306,7 +307,8 @@ def _engine_options(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Speed figures (the README's speed table); ``--soak``: memory growth and clock drift over hours of flight."""
+    """Speed figures as a table with units and targets (docs/speed.md); ``--soak``: memory growth and clock drift
+    over hours of flight."""
     if args.soak is not None:
         from .perf.soak import report_failures, run_soak
 
@@ -314,17 +316,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
         data.pop("daemon", None)
         _emit(args, data, "\n".join(f"{k:32s} {v}" for k, v in data.items()))
         return report_failures(data)
-    if args.campaign:
-        from .perf.campaign import bench_campaign
+    from .perf.table import format_table
+    from .progress import bar
 
-        data = bench_campaign(flights=48 if args.quick else 96)
-        _emit(args, data, "\n".join(f"{k:48s} {v:10.3f}" for k, v in data.items()))
-        return 0
-    from .perf.suite import run_benchmarks
+    with bar(total=1, desc="bench", unit="step", enabled=not args.json) as b:
+        if args.campaign:
+            from .perf.campaign import bench_campaign
 
-    data = run_benchmarks(quick=args.quick, design=args.design, sitl=not args.no_sitl)
-    lines = [f"{k:32s} {v:10.3f}" for k, v in data.items()]
-    _emit(args, data, "\n".join(lines))
+            data = bench_campaign(flights=48 if args.quick else 96, bar=b)
+        else:
+            from .perf.suite import run_benchmarks
+
+            data = run_benchmarks(quick=args.quick, design=args.design, sitl=not args.no_sitl, bar=b)
+    _emit(args, data, format_table(data))
     return 0
 
 

@@ -55,7 +55,8 @@ from ..vehicle.clock import BootClock
 from .console import Console
 from .links import open_links, ready as ready_sockets
 from .pacer import Pacer, chunk_ticks
-from .run_args import DaemonConfig
+from ...config import ConfigError
+from .run_args import DaemonConfig, port_clash_advice
 from .tlog import Tlogs
 
 # numpy, pymavlink, numba and the engine are imported when a daemon is built, so that registering the ``run``
@@ -424,7 +425,10 @@ class SitlDaemon:
 def run_daemon(cfg: DaemonConfig) -> int:
     """``fahex-sitl run``: build the daemon, run it until SIGINT/SIGTERM, ``--duration`` or ``--sim-duration``;
     the exit status (1 when the simulation diverged, else 0)."""
-    daemon = SitlDaemon(cfg)
+    try:
+        daemon = SitlDaemon(cfg)
+    except ConfigError as err:
+        raise port_clash_advice(err, cfg) from None
 
     def on_signal(signum, _frame):
         daemon.request_stop(signal.Signals(signum).name)
